@@ -5,7 +5,7 @@ file(GLOB DEM_LOOP_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.c
 list(REMOVE_ITEM DEM_LOOP_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/demloop_main.cpp)
 add_library(dem_loop STATIC ${DEM_LOOP_SOURCES})
 target_include_directories(dem_loop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(dem_loop PUBLIC dem_core Eigen3::Eigen nlohmann_json::nlohmann_json)
+target_link_libraries(dem_loop PUBLIC dem_core Eigen3::Eigen nlohmann_json::nlohmann_json CLI11::CLI11)
 
 add_executable(demloop src/demloop_main.cpp)
 target_link_libraries(demloop PRIVATE dem_loop CLI11::CLI11)

@@ -17,6 +17,7 @@
 
 #include "dem/server/params_text.hpp"
 #include "dem/v1/service.grpc.pb.h"
+#include "loop_commands.hpp"
 #include "output.hpp"
 
 namespace {
@@ -36,6 +37,7 @@ constexpr int kExitPrecondition = 7;     // FAILED_PRECONDITION (e.g. alpha of a
 constexpr int kExitServerError = 8;      // any other server error
 constexpr int kExitUnauthenticated = 9;  // UNAUTHENTICATED: no or bad token (or TLS setup refused)
 constexpr int kExitDenied = 10;          // PERMISSION_DENIED: the token's role may not do this
+constexpr int kExitExists = 11;          // ALREADY_EXISTS: e.g. a dataset name that is taken
 
 constexpr const char* kDefaultServer = "localhost:50051";
 constexpr int kMaxReceiveBytes = 256 * 1024 * 1024;
@@ -65,6 +67,7 @@ int exit_for(const grpc::Status& st) {
     case grpc::StatusCode::CANCELLED: return kExitCancelled;
     case grpc::StatusCode::UNAUTHENTICATED: return kExitUnauthenticated;
     case grpc::StatusCode::PERMISSION_DENIED: return kExitDenied;
+    case grpc::StatusCode::ALREADY_EXISTS: return kExitExists;
     default: return kExitServerError;
   }
 }
@@ -369,6 +372,46 @@ int main(int argc, char** argv) {
   double significance = 0.05;
   alpha->add_option("--significance", significance, "of the free-intercept test")->capture_default_str();
 
+  // Measured data and the loop (docs/loop.md).
+  auto* import_cmd = app.add_subcommand("import", "store a measured dataset (CSV, docs/measurements.md) on the server");
+  std::string import_file, import_name, import_source, data_owner;
+  import_cmd->add_option("file", import_file, "the CSV file")->required();
+  import_cmd->add_option("--name", import_name, "dataset name: letters, digits, . _ -")->required();
+  import_cmd->add_option("--source", import_source, "where the data came from (default: the file's path)");
+  import_cmd->add_option("--owner", data_owner, "who imports (default: $USER)");
+  auto* datasets_cmd = app.add_subcommand("datasets", "list the stored datasets");
+  int ds_limit = 100;
+  datasets_cmd->add_option("--limit", ds_limit)->check(CLI::Range(1, 1000))->capture_default_str();
+  auto* dataset_cmd = app.add_subcommand("dataset", "one dataset's measurements (NAME or ID)");
+  std::string ds_which;
+  bool ds_csv = false;
+  dataset_cmd->add_option("dataset", ds_which, "name or id")->required();
+  dataset_cmd->add_flag("--csv", ds_csv, "print it in the import format (to edit and re-import)");
+
+  dem::client::DemLoopFlags dem_flags;
+  auto add_dem_flags = [&](CLI::App* sub) {
+    sub->add_option("--preset", dem_flags.preset, "DEM preset of every run: paper, quick or test")
+        ->check(CLI::IsMember({"paper", "quick", "test"}))
+        ->capture_default_str();
+    sub->add_option("--set", dem_flags.sets, "key=value: a Params field fixed in every run (repeatable)");
+    sub->add_option("--owner", dem_flags.owner, "who submits the runs (default: $USER)");
+    sub->add_option("--priority", dem_flags.priority, "of the runs, -100..100")->check(CLI::Range(-100, 100));
+  };
+  auto* loop_cmd = app.add_subcommand(
+      "loop", "calibrate the model on a stored dataset, diagnose the residual, try the candidate effects, report");
+  std::string loop_dataset;
+  dem::loop::RunFlags run_flags;
+  loop_cmd->add_option("dataset", loop_dataset, "name or id of a stored dataset")->required();
+  add_dem_flags(loop_cmd);
+  dem::loop::add_run_flags(*loop_cmd, run_flags);
+  auto* synth_cmd = app.add_subcommand(
+      "synth", "make a 'measured' dataset from the DEM with hidden model terms (the truth goes to its own file)");
+  dem::loop::SynthFlags synth_flags;
+  std::string synth_import;
+  dem::loop::add_synth_flags(*synth_cmd, synth_flags);
+  add_dem_flags(synth_cmd);
+  synth_cmd->add_option("--import", synth_import, "also store the dataset on the server under this name");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -403,6 +446,22 @@ int main(int argc, char** argv) {
   }
   Client c(g, creds);
   const Format fmt = g.fmt();
+
+  if (*import_cmd || *datasets_cmd || *dataset_cmd || *loop_cmd || *synth_cmd) {
+    dem::client::Connection conn{c.stub(), [&c](bool deadline) { return c.ctx(deadline); },
+                                 [&g](const grpc::Status& st) { return report(st, g); }, g.server, fmt};
+    std::string owner = *import_cmd ? data_owner : dem_flags.owner;
+    if (owner.empty() && g.token.empty())
+      if (const char* u = std::getenv("USER")) owner = u;
+    dem_flags.owner = owner;
+    std::string cmdline;
+    for (int i = 0; i < argc; ++i) cmdline += (i ? " " : "") + std::string(argv[i]);
+    if (*import_cmd) return dem::client::import_dataset(conn, import_file, import_name, import_source, owner);
+    if (*datasets_cmd) return dem::client::list_datasets(conn, ds_limit);
+    if (*dataset_cmd) return dem::client::show_dataset(conn, ds_which, ds_csv);
+    if (*loop_cmd) return dem::client::run_loop_command(conn, loop_dataset, dem_flags, run_flags, cmdline);
+    return dem::client::synth_command(conn, synth_flags, dem_flags, synth_import, cmdline);
+  }
 
   if (*whoami) {
     v1::WhoAmIResponse resp;

@@ -1196,6 +1196,7 @@ Result<LoopReport> Engine::run() {
                         {"reference_rps", opt_.reference_rps},
                         {"adhesion_range_n", {opt_.adhesion_min_n, opt_.adhesion_max_n}},
                         {"fixed_params", opt_.fixed_params},
+                        {"fixed_options", opt_.fixed_options},
                         {"candidates", cands}}}};
   rep.warnings = warnings_;
   return rep;

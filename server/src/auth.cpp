@@ -29,7 +29,8 @@ Role required_role(Rpc rpc) {
     case Rpc::kSubmitJob:
     case Rpc::kSubmitSweep:
     case Rpc::kCancelJob:
-    case Rpc::kCancelSweep: return Role::kSubmitter;
+    case Rpc::kCancelSweep:
+    case Rpc::kImportDataset: return Role::kSubmitter;
     case Rpc::kDeleteJob: return Role::kAdmin;
     case Rpc::kGetJob:
     case Rpc::kListJobs:
@@ -38,7 +39,9 @@ Role required_role(Rpc rpc) {
     case Rpc::kWatchJob:
     case Rpc::kGetResults:
     case Rpc::kFitAlpha:
-    case Rpc::kWhoAmI: return Role::kReader;
+    case Rpc::kWhoAmI:
+    case Rpc::kGetDataset:
+    case Rpc::kListDatasets: return Role::kReader;
   }
   return Role::kAdmin;
 }
@@ -58,6 +61,9 @@ const char* rpc_name(Rpc rpc) {
     case Rpc::kFitAlpha: return "FitAlpha";
     case Rpc::kWhoAmI: return "WhoAmI";
     case Rpc::kDeleteJob: return "DeleteJob";
+    case Rpc::kImportDataset: return "ImportDataset";
+    case Rpc::kGetDataset: return "GetDataset";
+    case Rpc::kListDatasets: return "ListDatasets";
   }
   return "?";
 }

@@ -10,6 +10,8 @@
 #include "dem/server/log.hpp"
 #include "dem/server/params_text.hpp"
 #include "dem/server/sweep.hpp"
+#include "dem/loop/dataset.hpp"
+#include "sha256.hpp"
 
 namespace dem::server {
 namespace {
@@ -19,6 +21,10 @@ constexpr size_t kMaxOwnerLength = 64;
 constexpr size_t kMaxTagLength = 256;
 constexpr double kDefaultSignificance = 0.05;
 constexpr const char* kAnonymous = "anonymous";
+constexpr size_t kMaxDatasetName = 128;
+constexpr size_t kMaxDatasetBytes = 2u << 20;
+constexpr size_t kMaxDatasetRows = 100000;
+constexpr size_t kMaxSourceLength = 1024;
 
 grpc::ServerUnaryReactor* finish(grpc::CallbackServerContext* ctx, const Outcome& o) {
   auto* r = ctx->DefaultReactor();
@@ -154,6 +160,7 @@ grpc::Status to_grpc(const ServiceError& e) {
     case C::kInternal: code = grpc::StatusCode::INTERNAL; break;
     case C::kUnauthenticated: code = grpc::StatusCode::UNAUTHENTICATED; break;
     case C::kPermissionDenied: code = grpc::StatusCode::PERMISSION_DENIED; break;
+    case C::kAlreadyExists: code = grpc::StatusCode::ALREADY_EXISTS; break;
   }
   return grpc::Status(code, e.to_string());
 }
@@ -330,7 +337,8 @@ Outcome DemServiceImpl::submit_sweep(const v1::SubmitSweepRequest& req, v1::Subm
     job->replicate = m.replicate;
     jobs.push_back(std::move(*job));
   }
-  NewSweep sweep{req.base(), {req.axes().begin(), req.axes().end()}, req.replicates() == 0 ? 1 : req.replicates()};
+  NewSweep sweep{req.base(), {req.axes().begin(), req.axes().end()}, req.replicates() == 0 ? 1 : req.replicates(), {}};
+  for (const auto& p : req.points()) sweep.points.emplace_back(p.values().begin(), p.values().end());
   const SubmitOptions opt = submit_options(req.priority(), *owner, req.rerun());
   auto out = store_.submit(sweep, jobs, opt);
   if (!out.ok()) return out.error();
@@ -419,6 +427,51 @@ Outcome DemServiceImpl::fit_alpha(const v1::FitAlphaRequest& req, v1::FitAlphaRe
       f->add_job_ids(g.ids[i]);
     }
   }
+  return {};
+}
+
+Outcome DemServiceImpl::import_dataset(const v1::ImportDatasetRequest& req, v1::Dataset& resp, const Principal* who) {
+  if (draining_) return ServiceError{ServiceError::Code::kUnavailable, "", "the server is shutting down"};
+  const std::string& name = req.name();
+  if (name.empty() || name.size() > kMaxDatasetName)
+    return invalid("name", "a dataset name is 1..128 characters, got " + std::to_string(name.size()));
+  for (unsigned char c : name)
+    if (!(std::isalnum(c) || c == '.' || c == '_' || c == '-'))
+      return invalid("name", "a dataset name may hold only letters, digits, '.', '_' and '-'");
+  if (req.csv().size() > kMaxDatasetBytes)
+    return invalid("csv", "the file has " + std::to_string(req.csv().size()) + " bytes; at most 4 MiB is accepted");
+  if (req.source().size() > kMaxSourceLength || !printable(req.source()))
+    return invalid("source", "source must be at most 1024 printable characters");
+  if (auto o = check_common(0, req.owner(), ""); !o.ok()) return o;
+  auto owner = submission_owner(req.owner(), who);
+  if (!owner.ok()) return owner.error();
+  // The same parser and checks demctl runs before sending: one definition of the format.
+  auto parsed = loop::parse_dataset_csv(req.csv(), name);
+  if (!parsed.ok()) return invalid("csv: " + parsed.error().field, parsed.error().message);
+  if (parsed->rows.empty()) return invalid("csv", "the file has a header but no measurements");
+  if (parsed->rows.size() > kMaxDatasetRows)
+    return invalid("csv", "the file has " + std::to_string(parsed->rows.size()) + " rows; at most 100000");
+  NewDataset ds{name, *owner, req.source(), req.csv(), sha256_hex(req.csv()), {}};
+  ds.rows.reserve(parsed->rows.size());
+  for (const auto& r : parsed->rows) {
+    v1::Measurement m;
+    m.set_moisture_percent(r.moisture_pct);
+    m.set_observable(r.observable);
+    m.set_value(r.value);
+    m.set_uncertainty(r.uncertainty);
+    m.set_rps(std::isfinite(r.rps) ? r.rps : 0.0);
+    m.set_feeder(r.feeder);
+    m.set_source(r.source);
+    m.set_note(r.note);
+    m.set_line(r.row);
+    m.set_uncertainty_assumed(r.uncertainty_assumed);
+    ds.rows.push_back(std::move(m));
+  }
+  auto stored = store_.import_dataset(ds);
+  if (!stored.ok()) return stored.error();
+  log_line("dataset " + std::to_string(stored->id()) + " \"" + name + "\": " + std::to_string(ds.rows.size()) +
+           " measurements imported by " + *owner);
+  resp = std::move(*stored);
   return {};
 }
 
@@ -535,6 +588,29 @@ grpc::ServerUnaryReactor* DemServiceImpl::DeleteJob(grpc::CallbackServerContext*
   auto o = store_.delete_job(req->id());
   if (o.ok()) log_line("job " + std::to_string(req->id()) + ": deleted by " + who->user);
   return finish(ctx, o);
+}
+
+grpc::ServerUnaryReactor* DemServiceImpl::ImportDataset(grpc::CallbackServerContext* ctx,
+                                                        const v1::ImportDatasetRequest* req, v1::Dataset* resp) {
+  DEM_AUTHORIZE(Rpc::kImportDataset);
+  return finish(ctx, import_dataset(*req, *resp, config_.no_auth ? nullptr : &*who));
+}
+
+grpc::ServerUnaryReactor* DemServiceImpl::GetDataset(grpc::CallbackServerContext* ctx,
+                                                     const v1::GetDatasetRequest* req, v1::Dataset* resp) {
+  DEM_AUTHORIZE(Rpc::kGetDataset);
+  if (req->which_case() == v1::GetDatasetRequest::WHICH_NOT_SET)
+    return finish(ctx, invalid("id", "give a dataset id or name"));
+  return finish(ctx, assign(store_.get_dataset(req->id(), req->name()), *resp));
+}
+
+grpc::ServerUnaryReactor* DemServiceImpl::ListDatasets(grpc::CallbackServerContext* ctx,
+                                                       const v1::ListDatasetsRequest* req,
+                                                       v1::ListDatasetsResponse* resp) {
+  DEM_AUTHORIZE(Rpc::kListDatasets);
+  if (req->page_size() < 0 || req->page_size() > 1000)
+    return finish(ctx, invalid("page_size", "page_size must be 0..1000"));
+  return finish(ctx, assign(store_.list_datasets(*req), *resp));
 }
 
 #undef DEM_AUTHORIZE

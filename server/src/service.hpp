@@ -47,6 +47,12 @@ class DemServiceImpl final : public v1::DemService::CallbackService {
                                    v1::WhoAmIResponse* resp) override;
   grpc::ServerUnaryReactor* DeleteJob(grpc::CallbackServerContext* ctx, const v1::DeleteJobRequest* req,
                                       v1::DeleteJobResponse* resp) override;
+  grpc::ServerUnaryReactor* ImportDataset(grpc::CallbackServerContext* ctx, const v1::ImportDatasetRequest* req,
+                                          v1::Dataset* resp) override;
+  grpc::ServerUnaryReactor* GetDataset(grpc::CallbackServerContext* ctx, const v1::GetDatasetRequest* req,
+                                       v1::Dataset* resp) override;
+  grpc::ServerUnaryReactor* ListDatasets(grpc::CallbackServerContext* ctx, const v1::ListDatasetsRequest* req,
+                                         v1::ListDatasetsResponse* resp) override;
 
   // The handlers' bodies, callable without gRPC (and used by it). `who` is the caller
   // (nullptr: no authentication, the request's owner field is taken as given).
@@ -54,6 +60,7 @@ class DemServiceImpl final : public v1::DemService::CallbackService {
   Outcome submit_sweep(const v1::SubmitSweepRequest& req, v1::SubmitSweepResponse& resp,
                        const Principal* who = nullptr);
   Outcome fit_alpha(const v1::FitAlphaRequest& req, v1::FitAlphaResponse& resp);
+  Outcome import_dataset(const v1::ImportDatasetRequest& req, v1::Dataset& resp, const Principal* who = nullptr);
 
   // The caller behind a call, or UNAUTHENTICATED / PERMISSION_DENIED for `rpc`. With
   // no_auth every caller is an admin named after the request's owner (or "anonymous").

@@ -149,6 +149,18 @@ CREATE TABLE tokens (
 );
 CREATE INDEX jobs_owner_state ON jobs(owner_id, state);
 )sql",
+    // 3: explicit sweeps (a list of points, for calibration designs); datasets keep the
+    // imported file and every column of the measurement format.
+    R"sql(
+ALTER TABLE sweeps ADD COLUMN points_json TEXT NOT NULL DEFAULT '[]';
+ALTER TABLE datasets ADD COLUMN sha256 TEXT NOT NULL DEFAULT '';
+ALTER TABLE datasets ADD COLUMN csv_text TEXT NOT NULL DEFAULT '';
+ALTER TABLE measurements ADD COLUMN feeder TEXT NOT NULL DEFAULT '';
+ALTER TABLE measurements ADD COLUMN source TEXT NOT NULL DEFAULT '';
+ALTER TABLE measurements ADD COLUMN note TEXT NOT NULL DEFAULT '';
+ALTER TABLE measurements ADD COLUMN line INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE measurements ADD COLUMN uncertainty_assumed INTEGER NOT NULL DEFAULT 0;
+)sql",
 };
 static_assert(std::size(kMigrations) == Store::kSchemaVersion);
 
@@ -361,12 +373,21 @@ v1::Sweep row_to_sweep(const Stmt& st) {
   s.set_replicates(static_cast<int32_t>(st.col_int(6)));
   s.set_job_count(static_cast<int32_t>(st.col_int(7)));
   s.set_created_unix_ms(st.col_int(8));
+  const json points = json::parse(st.col_text(9), nullptr, false);
+  if (points.is_array()) {
+    for (const auto& p : points) {
+      if (!p.is_object()) continue;
+      auto* sp = s.add_points();
+      for (const auto& [k, v] : p.items())
+        if (v.is_string()) (*sp->mutable_values())[k] = v.get<std::string>();
+    }
+  }
   return s;
 }
 
 constexpr const char* kSweepSelect =
     "SELECT s.id, s.kind, o.name, s.tag, s.base_spec_json, s.axes_json, s.replicates, s.job_count, "
-    "s.created_unix_ms FROM sweeps s JOIN owners o ON o.id = s.owner_id";
+    "s.created_unix_ms, s.points_json FROM sweeps s JOIN owners o ON o.id = s.owner_id";
 
 Outcome fill_sweep_counts(sql::Db& db, v1::Sweep& s) {
   Stmt st(db, "SELECT state, count(*) FROM jobs WHERE sweep_id = ? GROUP BY state");
@@ -460,12 +481,14 @@ Expected<SubmitOutcome> Store::submit(const std::optional<NewSweep>& sweep, cons
       for (const auto& v : a.values()) values.push_back(v);
       axes.push_back({{"param", a.param()}, {"values", values}});
     }
+    json points = json::array();
+    for (const auto& p : sweep->points) points.push_back(json(p));
     Stmt st(*db_,
             "INSERT INTO sweeps(kind, owner_id, tag, base_spec_json, axes_json, replicates, job_count, "
-            "created_unix_ms) VALUES (?,?,?,?,?,?,?,?)");
+            "created_unix_ms, points_json) VALUES (?,?,?,?,?,?,?,?,?)");
     st.bind(1, kind_name(sweep->base.kind())).bind(2, *owner).bind(3, sweep->base.tag());
     st.bind(4, to_json(sweep->base)).bind(5, axes.dump()).bind(6, sweep->replicates);
-    st.bind(7, static_cast<int64_t>(jobs.size())).bind(8, now);
+    st.bind(7, static_cast<int64_t>(jobs.size())).bind(8, now).bind(9, points.dump());
     if (!st.run()) return db_error(st);
     out.sweep_id = db_->last_insert_rowid();
   }
@@ -967,6 +990,125 @@ Expected<std::optional<Principal>> Store::verify_token(const std::string& token)
   const auto role = parse_role(st.col_text(1));
   if (!role) return std::optional<Principal>();
   return std::optional<Principal>(Principal{st.col_text(0), *role, parsed->id});
+}
+
+}  // namespace dem::server
+
+namespace dem::server {
+
+namespace {
+
+constexpr const char* kDatasetSelect =
+    "SELECT d.id, d.name, coalesce(o.name, ''), d.source, d.created_unix_ms, d.sha256, "
+    "(SELECT count(*) FROM measurements m WHERE m.dataset_id = d.id) "
+    "FROM datasets d LEFT JOIN owners o ON o.id = d.owner_id";
+
+v1::Dataset row_to_dataset(const Stmt& st) {
+  v1::Dataset d;
+  d.set_id(st.col_int(0));
+  d.set_name(st.col_text(1));
+  d.set_owner(st.col_text(2));
+  d.set_source(st.col_text(3));
+  d.set_created_unix_ms(st.col_int(4));
+  d.set_sha256(st.col_text(5));
+  d.set_measurement_count(static_cast<int32_t>(st.col_int(6)));
+  return d;
+}
+
+}  // namespace
+
+Expected<v1::Dataset> Store::import_dataset(const NewDataset& ds) {
+  int64_t id = 0;
+  {
+    std::lock_guard lock(mutex_);
+    const int64_t now = now_unix_ms();
+    Transaction tx(*db_);
+    if (!tx.began()) return internal("database busy: " + db_->last_error());
+    Stmt taken(*db_, "SELECT id FROM datasets WHERE name = ?");
+    taken.bind(1, ds.name);
+    if (taken.step())
+      return ServiceError{ServiceError::Code::kAlreadyExists, "name",
+                          "a dataset named \"" + ds.name + "\" exists already (id " +
+                              std::to_string(taken.col_int(0)) + "); import under another name"};
+    if (taken.failed()) return db_error(taken);
+    auto owner = owner_id(ds.owner, now);
+    if (!owner.ok()) return owner.error();
+    Stmt st(*db_, "INSERT INTO datasets(name, owner_id, source, created_unix_ms, sha256, csv_text) "
+                  "VALUES (?,?,?,?,?,?)");
+    st.bind(1, ds.name).bind(2, *owner).bind(3, ds.source).bind(4, now).bind(5, ds.sha256).bind(6, ds.csv);
+    if (!st.run()) return db_error(st);
+    id = db_->last_insert_rowid();
+    Stmt ins(*db_, "INSERT INTO measurements(dataset_id, moisture_percent, observable, value, uncertainty, rps, "
+                   "feeder, source, note, line, uncertainty_assumed) VALUES (?,?,?,?,?,?,?,?,?,?,?)");
+    for (const auto& m : ds.rows) {
+      ins.reset();
+      ins.bind(1, id).bind(2, m.moisture_percent()).bind(3, m.observable()).bind(4, m.value());
+      ins.bind(5, m.uncertainty());
+      if (m.rps() > 0)
+        ins.bind(6, m.rps());
+      else
+        ins.bind_null(6);
+      ins.bind(7, m.feeder()).bind(8, m.source()).bind(9, m.note()).bind(10, m.line());
+      ins.bind(11, m.uncertainty_assumed() ? 1 : 0);
+      if (!ins.run()) return db_error(ins);
+    }
+    // All rows or none: a failure above rolls the whole import back.
+    if (auto o = tx.commit(); !o.ok()) return o.error();
+  }
+  return get_dataset(id, "");
+}
+
+Expected<v1::Dataset> Store::get_dataset(int64_t id, const std::string& name) {
+  std::lock_guard lock(mutex_);
+  Stmt st(*db_, std::string(kDatasetSelect) + (name.empty() ? " WHERE d.id = ?" : " WHERE d.name = ?"));
+  if (name.empty())
+    st.bind(1, id);
+  else
+    st.bind(1, name);
+  if (!st.step()) {
+    if (st.failed()) return db_error(st);
+    return name.empty() ? not_found("id", "no dataset " + std::to_string(id))
+                        : not_found("name", "no dataset named \"" + name + "\"");
+  }
+  v1::Dataset d = row_to_dataset(st);
+  Stmt m(*db_, "SELECT moisture_percent, observable, value, uncertainty, rps, feeder, source, note, line, "
+               "uncertainty_assumed FROM measurements WHERE dataset_id = ? ORDER BY id");
+  m.bind(1, d.id());
+  while (m.step()) {
+    auto* r = d.add_measurements();
+    r->set_moisture_percent(m.col_double(0));
+    r->set_observable(m.col_text(1));
+    r->set_value(m.col_double(2));
+    r->set_uncertainty(m.col_double(3));
+    r->set_rps(m.col_null(4) ? 0.0 : m.col_double(4));
+    r->set_feeder(m.col_text(5));
+    r->set_source(m.col_text(6));
+    r->set_note(m.col_text(7));
+    r->set_line(static_cast<int32_t>(m.col_int(8)));
+    r->set_uncertainty_assumed(m.col_int(9) != 0);
+  }
+  if (m.failed()) return db_error(m);
+  return d;
+}
+
+Expected<v1::ListDatasetsResponse> Store::list_datasets(const v1::ListDatasetsRequest& req) {
+  const int page = req.page_size() <= 0 ? kDefaultPageSize : std::min(req.page_size(), kMaxPageSize);
+  std::lock_guard lock(mutex_);
+  Stmt st(*db_, std::string(kDatasetSelect) + (req.page_token() != 0 ? " WHERE d.id < ?" : " WHERE 1") +
+                    " ORDER BY d.id DESC LIMIT ?");
+  int i = 1;
+  if (req.page_token() != 0) st.bind(i++, req.page_token());
+  st.bind(i, static_cast<int64_t>(page + 1));
+  v1::ListDatasetsResponse resp;
+  while (st.step()) {
+    if (resp.datasets_size() == page) {
+      resp.set_next_page_token(resp.datasets(page - 1).id());
+      break;
+    }
+    *resp.add_datasets() = row_to_dataset(st);
+  }
+  if (st.failed()) return db_error(st);
+  return resp;
 }
 
 }  // namespace dem::server

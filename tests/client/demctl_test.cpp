@@ -1,16 +1,14 @@
 // demctl as a script would use it: exit codes, stable csv/json, watch output when piped.
 #include <nlohmann/json.hpp>
 
+#include <fstream>
+
 #include "test_support.hpp"
 
 namespace dem::test {
 namespace {
 
-struct CtlRun {
-  int code = -1;
-  std::string out;
-  std::string err;
-};
+using CtlRun = CommandRun;
 
 class DemctlTest : public ::testing::Test {
  protected:
@@ -29,18 +27,8 @@ class DemctlTest : public ::testing::Test {
 
   // Runs demctl with DEM_SERVER pointing at the test server (unless `server` is given).
   static CtlRun demctl(const std::string& args, const std::string& server = "") {
-    const std::string err = dir_->file("err.txt");
     const std::string addr = server.empty() ? "127.0.0.1:" + std::to_string(port_) : server;
-    const std::string cmd = "DEM_SERVER=" + addr + " " + DEMCTL_PATH + " " + args + " 2>" + err;
-    CtlRun r;
-    FILE* p = popen(cmd.c_str(), "r");
-    char buf[4096];
-    size_t n = 0;
-    while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
-    const int status = pclose(p);
-    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    r.err = read_all(err);
-    return r;
+    return run_command("DEM_SERVER=" + addr + " " + DEMCTL_PATH + " " + args, dir_->file("err.txt"));
   }
 
   static TempDir* dir_;
@@ -137,6 +125,43 @@ TEST_F(DemctlTest, CancelAQueuedJob) {
   EXPECT_TRUE(wait_until([&] { return demctl("show " + id + " --format csv").out.find("CANCELLED") != std::string::npos; },
                          std::chrono::milliseconds(3000)));
   EXPECT_EQ(demctl("watch " + id).code, 6);
+}
+
+TEST_F(DemctlTest, ImportRefusesBadFilesWholeAndExportsTheFormat) {
+  auto write = [&](const std::string& name, const std::string& text) {
+    std::ofstream(dir_->file(name)) << text;
+    return dir_->file(name);
+  };
+  const std::string good = write("good.csv",
+                                 "moisture_pct,observable,value,uncertainty,feeder,rps,source,note\n"
+                                 "4,repose_angle_deg,36,1.5,,,lab,\n"
+                                 "8,feed_rate_g_s,6.2,0.2,short,0.6,lab,\"two, quoted\"\n");
+  const auto ok = demctl("import " + good + " --name cli_good");
+  ASSERT_EQ(ok.code, 0) << ok.err;
+  EXPECT_NE(ok.out.find("2 measurements imported"), std::string::npos) << ok.out;
+  EXPECT_EQ(demctl("import " + good + " --name cli_good").code, 11);
+
+  const std::string bad = write("bad.csv", "moisture_pct,observable,value\n4,porosity,0.5\n8,porosity,-0.1\n");
+  const auto refused = demctl("import " + bad + " --name cli_bad");
+  EXPECT_EQ(refused.code, 2);
+  EXPECT_NE(refused.err.find("row 3, column value"), std::string::npos) << refused.err;
+  EXPECT_NE(refused.err.find("nothing imported"), std::string::npos) << refused.err;
+  EXPECT_EQ(demctl("dataset cli_bad").code, 4);
+  EXPECT_EQ(demctl("import " + good + " --name 'no spaces'").code, 2);
+
+  // The export is the import format: it re-imports to the same rows.
+  const auto csv = demctl("dataset cli_good --csv");
+  ASSERT_EQ(csv.code, 0) << csv.err;
+  EXPECT_NE(csv.out.find("\"two, quoted\""), std::string::npos) << csv.out;
+  const auto again = demctl("import " + write("again.csv", csv.out) + " --name cli_again");
+  ASSERT_EQ(again.code, 0) << again.err;
+  EXPECT_EQ(demctl("dataset cli_again --csv").out, csv.out);
+  const auto list = demctl("--format json datasets");
+  ASSERT_EQ(list.code, 0);
+  const auto j = nlohmann::json::parse(list.out);
+  ASSERT_GE(j["datasets"].size(), 2u);
+  EXPECT_EQ(j["datasets"][0]["name"], "cli_again");
+  EXPECT_EQ(j["datasets"][0]["measurements"], 2);
 }
 
 }  // namespace

@@ -64,23 +64,34 @@ TEST(Tokens, StoredHashedVerifiedRevokedAndExpired) {
   EXPECT_EQ(s.list_tokens()->size(), 2u);
 }
 
-TEST(Migration, Version1DatabaseGainsClusterIdsAndTokens) {
+TEST(Migration, Version1DatabaseGainsClusterIdsTokensAndDatasetColumns) {
   TempDir dir;
   {
     auto store = server::Store::open(dir.file("m.db"));
     ASSERT_TRUE(store.ok());
   }
-  // Roll the schema back to what a version-1 demd wrote: drop what migration 2 adds.
+  // Roll the schema back to what a version-1 demd wrote: drop what migrations 2 and 3 add.
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(dir.file("m.db").c_str(), &db), SQLITE_OK);
   for (const char* q : {"DROP TABLE tokens", "DROP INDEX jobs_owner_state", "ALTER TABLE jobs DROP COLUMN cluster_job_id",
-                        "PRAGMA user_version = 1"})
+                        "ALTER TABLE sweeps DROP COLUMN points_json", "ALTER TABLE datasets DROP COLUMN sha256",
+                        "ALTER TABLE datasets DROP COLUMN csv_text", "ALTER TABLE measurements DROP COLUMN feeder",
+                        "ALTER TABLE measurements DROP COLUMN source", "ALTER TABLE measurements DROP COLUMN note",
+                        "ALTER TABLE measurements DROP COLUMN line",
+                        "ALTER TABLE measurements DROP COLUMN uncertainty_assumed", "PRAGMA user_version = 1"})
     ASSERT_EQ(sqlite3_exec(db, q, nullptr, nullptr, nullptr), SQLITE_OK) << q << ": " << sqlite3_errmsg(db);
   sqlite3_close(db);
   auto store = server::Store::open(dir.file("m.db"));
   ASSERT_TRUE(store.ok()) << store.error().to_string();
-  EXPECT_EQ((*store)->schema_version(), 2);
+  EXPECT_EQ((*store)->schema_version(), server::Store::kSchemaVersion);
   EXPECT_TRUE((*store)->add_token("a", Role::kAdmin, 0, "").ok());
+  server::NewDataset ds{"d", "o", "", "moisture_pct,observable,value\n8,porosity,0.5\n", "", {}};
+  ds.rows.emplace_back();
+  ds.rows.back().set_observable("porosity");
+  ds.rows.back().set_feeder("short");
+  auto stored = (*store)->import_dataset(ds);
+  ASSERT_TRUE(stored.ok()) << stored.error().to_string();
+  EXPECT_EQ(stored->measurement_count(), 1);
 }
 
 TEST(StartUp, RefusesPlaintextOrNoTlsUnlessExplicit) {
@@ -230,6 +241,23 @@ class AuthTest : public ::testing::Test {
         v1::DeleteJobResponse r;
         return stub_->DeleteJob(&ctx, req, &r).error_code();
       }
+      case Rpc::kImportDataset: {  // a fresh name each call: a taken one is ALREADY_EXISTS
+        v1::ImportDatasetRequest req;
+        req.set_name("imported_" + std::to_string(++datasets_made_));
+        req.set_csv(kDatasetCsv);
+        v1::Dataset r;
+        return stub_->ImportDataset(&ctx, req, &r).error_code();
+      }
+      case Rpc::kGetDataset: {
+        v1::GetDatasetRequest req;
+        req.set_id(sue_dataset_);
+        v1::Dataset r;
+        return stub_->GetDataset(&ctx, req, &r).error_code();
+      }
+      case Rpc::kListDatasets: {
+        v1::ListDatasetsResponse r;
+        return stub_->ListDatasets(&ctx, v1::ListDatasetsRequest{}, &r).error_code();
+      }
     }
     return grpc::StatusCode::UNKNOWN;
   }
@@ -252,6 +280,16 @@ class AuthTest : public ::testing::Test {
     v1::SubmitSweepResponse r;
     ASSERT_TRUE(stub_->SubmitSweep(&ctx, req, &r).ok());
     sue_sweep_ = r.sweep().id();
+    if (sue_dataset_ == 0) {
+      grpc::ClientContext dctx;
+      context(dctx, tokens_["sue"]);
+      v1::ImportDatasetRequest dreq;
+      dreq.set_name("sue_data");
+      dreq.set_csv(kDatasetCsv);
+      v1::Dataset ds;
+      ASSERT_TRUE(stub_->ImportDataset(&dctx, dreq, &ds).ok());
+      sue_dataset_ = ds.id();
+    }
     ASSERT_TRUE(wait_until(
         [&] {
           if (get(sue_done_job_).state() != v1::JOB_STATE_SUCCEEDED) return false;
@@ -279,7 +317,9 @@ class AuthTest : public ::testing::Test {
   std::map<std::string, std::string> tokens_;
   std::unique_ptr<server::DemServer> server_;
   std::unique_ptr<v1::DemService::Stub> stub_;
-  int64_t sue_job_ = 0, sue_done_job_ = 0, sue_sweep_ = 0;
+  int64_t sue_job_ = 0, sue_done_job_ = 0, sue_sweep_ = 0, sue_dataset_ = 0;
+  int datasets_made_ = 0;
+  static constexpr const char* kDatasetCsv = "moisture_pct,observable,value,uncertainty\n8,repose_angle_deg,41,1\n";
 };
 
 TEST_F(AuthTest, EveryRoleAgainstEveryRpc) {
@@ -288,12 +328,14 @@ TEST_F(AuthTest, EveryRoleAgainstEveryRpc) {
   using server::Rpc;
   const std::vector<Rpc> rpcs = {Rpc::kSubmitJob, Rpc::kSubmitSweep, Rpc::kGetJob,     Rpc::kListJobs, Rpc::kGetSweep,
                                  Rpc::kListSweeps, Rpc::kWatchJob,   Rpc::kCancelJob,  Rpc::kCancelSweep,
-                                 Rpc::kGetResults, Rpc::kFitAlpha,   Rpc::kWhoAmI,     Rpc::kDeleteJob};
+                                 Rpc::kGetResults, Rpc::kFitAlpha,   Rpc::kWhoAmI,     Rpc::kDeleteJob,
+                                 Rpc::kImportDataset, Rpc::kGetDataset, Rpc::kListDatasets};
   // What each role may do with sue's jobs; a reader only reads, a submitter (sam) may
   // not touch sue's jobs, an admin may do anything.
   const std::set<Rpc> reads = {Rpc::kGetJob,   Rpc::kListJobs,  Rpc::kGetSweep, Rpc::kListSweeps,
-                               Rpc::kWatchJob, Rpc::kGetResults, Rpc::kFitAlpha, Rpc::kWhoAmI};
-  const std::set<Rpc> submits = {Rpc::kSubmitJob, Rpc::kSubmitSweep};
+                               Rpc::kWatchJob, Rpc::kGetResults, Rpc::kFitAlpha, Rpc::kWhoAmI,
+                               Rpc::kGetDataset, Rpc::kListDatasets};
+  const std::set<Rpc> submits = {Rpc::kSubmitJob, Rpc::kSubmitSweep, Rpc::kImportDataset};
   std::string revoked;
   {
     auto store = server::Store::open(config_.db_path);

@@ -249,6 +249,71 @@ TEST_F(ServiceTest, BadRequestsNameTheField) {
   EXPECT_EQ(lresp.jobs_size(), 0);
 }
 
+TEST_F(ServiceTest, DatasetsAreImportedWholeOrNotAtAll) {
+  start();
+  auto import = [&](const std::string& name, const std::string& csv, v1::Dataset* out) {
+    grpc::ClientContext ctx;
+    v1::ImportDatasetRequest req;
+    req.set_name(name);
+    req.set_csv(csv);
+    req.set_owner("tester");
+    return stub_->ImportDataset(&ctx, req, out);
+  };
+  auto count = [&] {
+    grpc::ClientContext ctx;
+    v1::ListDatasetsResponse resp;
+    EXPECT_TRUE(stub_->ListDatasets(&ctx, v1::ListDatasetsRequest{}, &resp).ok());
+    return resp.datasets_size();
+  };
+  const std::string good =
+      "moisture_pct,observable,value,uncertainty,feeder,rps,source,note\n"
+      "8,repose_angle_deg,41,1.5,,,lab,\n"
+      "8,feed_rate_g_s,6.1,0.2,short,0.6,lab,\"load cell, 5 s windows\"\n"
+      "12,porosity,0.55,,,,lab,\n";
+  v1::Dataset ds;
+  const auto ok = import("lab-2026.v1", good, &ds);
+  ASSERT_TRUE(ok.ok()) << ok.error_message();
+  EXPECT_EQ(ds.measurement_count(), 3);
+  EXPECT_EQ(ds.owner(), "tester");
+  EXPECT_EQ(ds.sha256().size(), 64u);
+
+  // Bad rows refuse the whole file, naming row and column; nothing is stored.
+  const std::string bad_row = good + "16,porosity,1.4,,,,lab,\n";
+  auto st = import("other", bad_row, &ds);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(st.error_message().find("row 5, column value"), std::string::npos) << st.error_message();
+  st = import("other", good + "16,stickiness,3,,,,lab,\n", &ds);
+  EXPECT_NE(st.error_message().find("column observable"), std::string::npos) << st.error_message();
+  st = import("other", "moisture_pct,value\n8,41\n", &ds);
+  EXPECT_NE(st.error_message().find("observable"), std::string::npos) << st.error_message();
+  st = import("other", good + "16,porosity,about half,,,,lab,\n", &ds);
+  EXPECT_NE(st.error_message().find("column value"), std::string::npos) << st.error_message();
+  EXPECT_EQ(count(), 1);
+
+  EXPECT_EQ(import("lab-2026.v1", good, &ds).error_code(), grpc::StatusCode::ALREADY_EXISTS);
+  EXPECT_EQ(import("", good, &ds).error_message().rfind("name:", 0), 0u);
+  EXPECT_EQ(import("a/b", good, &ds).error_message().rfind("name:", 0), 0u);
+  EXPECT_EQ(import("big", std::string(3u << 20, 'x'), &ds).error_message().rfind("csv:", 0), 0u);
+  EXPECT_EQ(count(), 1);
+
+  // Read back by name: every column survives, the missing uncertainty is flagged assumed.
+  grpc::ClientContext gctx;
+  v1::GetDatasetRequest greq;
+  greq.set_name("lab-2026.v1");
+  v1::Dataset back;
+  ASSERT_TRUE(stub_->GetDataset(&gctx, greq, &back).ok());
+  ASSERT_EQ(back.measurements_size(), 3);
+  EXPECT_EQ(back.measurements(1).feeder(), "short");
+  EXPECT_DOUBLE_EQ(back.measurements(1).rps(), 0.6);
+  EXPECT_EQ(back.measurements(1).note(), "load cell, 5 s windows");
+  EXPECT_EQ(back.measurements(1).line(), 3);
+  EXPECT_TRUE(back.measurements(2).uncertainty_assumed());
+  EXPECT_FALSE(back.measurements(0).uncertainty_assumed());
+  grpc::ClientContext nctx;
+  greq.set_name("nope");
+  EXPECT_EQ(stub_->GetDataset(&nctx, greq, &back).error_code(), grpc::StatusCode::NOT_FOUND);
+}
+
 TEST_F(ServiceTest, IdenticalSpecIsAnsweredFromTheDatabaseUnlessRerun) {
   start();
   auto s = spec(v1::REPOSE, 0.05);

@@ -113,6 +113,39 @@ TEST(Sweep, RefusesEmptyHugeUnknownAndRepeated) {
   EXPECT_EQ(expand_sweep(huge, 1000).error().field, "axes");
 }
 
+TEST(Sweep, ExplicitPointsTimesReplicates) {
+  v1::SubmitSweepRequest req;
+  req.mutable_base()->set_kind(v1::REPOSE);
+  req.mutable_base()->set_seed(7);
+  req.set_replicates(2);
+  auto& a = *req.add_points()->mutable_values();
+  a["adhesion_force"] = "1e-7";
+  a["rolling_model"] = "epsd";
+  (*req.add_points()->mutable_values())["adhesion_force"] = "3e-6";
+  auto members = expand_sweep(req, 100);
+  ASSERT_TRUE(members.ok()) << members.error().to_string();
+  ASSERT_EQ(members->size(), 4u);
+  EXPECT_DOUBLE_EQ((*members)[0].spec.params().adhesion_force(), 1e-7);
+  EXPECT_EQ((*members)[0].spec.params().rolling_model(), "epsd");
+  EXPECT_EQ((*members)[0].spec.seed(), 7u);
+  EXPECT_EQ((*members)[1].spec.seed(), 8u);
+  EXPECT_EQ((*members)[1].replicate, 1);
+  EXPECT_DOUBLE_EQ((*members)[3].spec.params().adhesion_force(), 3e-6);
+  EXPECT_FALSE((*members)[3].spec.params().has_rolling_model());  // points do not leak into each other
+  EXPECT_EQ((*members)[3].point.at("adhesion_force"), "3e-6");
+
+  EXPECT_EQ(expand_sweep(req, 3).error().field, "points");  // 4 jobs > 3
+  v1::SubmitSweepRequest both = req;
+  both.add_axes()->set_param("rps");
+  EXPECT_EQ(expand_sweep(both, 100).error().field, "points");
+  v1::SubmitSweepRequest unknown = req;
+  (*unknown.mutable_points(1)->mutable_values())["stickiness"] = "3";
+  EXPECT_EQ(expand_sweep(unknown, 100).error().field, "points[1].values");
+  v1::SubmitSweepRequest bad = req;
+  (*bad.mutable_points(0)->mutable_values())["adhesion_force"] = "lots";
+  EXPECT_EQ(expand_sweep(bad, 100).error().field, "points[0].values[adhesion_force]");
+}
+
 NewJob new_job(double rps, const std::string& hash) {
   NewJob j;
   j.spec.set_kind(v1::SHORT_FEEDER);

@@ -38,6 +38,7 @@ class TempDir {
     std::filesystem::remove_all(path_, ec);
   }
   std::string file(const std::string& name) const { return (path_ / name).string(); }
+  std::string path() const { return path_.string(); }
 
  private:
   std::filesystem::path path_;
@@ -158,6 +159,23 @@ inline std::string read_all(const std::string& path) {
   std::stringstream ss;
   ss << in.rdbuf();
   return ss.str();
+}
+
+// A shell command's exit code, stdout and stderr (stderr through the file err_path).
+struct CommandRun {
+  int code = -1;
+  std::string out, err;
+};
+inline CommandRun run_command(const std::string& command, const std::string& err_path) {
+  CommandRun r;
+  FILE* p = popen((command + " 2>" + err_path).c_str(), "r");
+  char buf[4096];
+  size_t n = 0;
+  while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
+  const int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  r.err = read_all(err_path);
+  return r;
 }
 
 }  // namespace dem::test

@@ -2,9 +2,9 @@
 // Who may do what. Bearer tokens map to a user and a role; the server keeps only a salted
 // SHA-256 of each token (tokens table), so a copy of the database does not give access.
 //
-//   reader     reads: jobs, sweeps, results, watch, alpha
-//   submitter  also submits jobs and sweeps and cancels its own
-//   admin      also cancels anyone's jobs and deletes jobs (and, later, manages datasets)
+//   reader     reads: jobs, sweeps, results, watch, alpha, datasets
+//   submitter  also submits jobs and sweeps, cancels its own, imports datasets
+//   admin      also cancels anyone's jobs and deletes jobs
 #include <optional>
 #include <string>
 #include <string_view>
@@ -27,6 +27,7 @@ struct Principal {
 enum class Rpc {
   kSubmitJob, kSubmitSweep, kGetJob, kListJobs, kGetSweep, kListSweeps, kWatchJob,
   kCancelJob, kCancelSweep, kGetResults, kFitAlpha, kWhoAmI, kDeleteJob,
+  kImportDataset, kGetDataset, kListDatasets,
 };
 Role required_role(Rpc rpc);
 const char* rpc_name(Rpc rpc);

@@ -20,6 +20,7 @@ struct ServiceError {
     kInternal,
     kUnauthenticated,
     kPermissionDenied,
+    kAlreadyExists,
   };
   Code code = Code::kInternal;
   std::string field;    // the offending input, e.g. "params.rps" or "axes[1].values"

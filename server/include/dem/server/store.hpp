@@ -33,6 +33,15 @@ struct NewSweep {
   v1::JobSpec base;
   std::vector<v1::SweepAxis> axes;
   int replicates = 1;
+  std::vector<std::map<std::string, std::string>> points;  // an explicit sweep's points
+};
+
+// A validated dataset (the service parsed and checked the file).
+struct NewDataset {
+  std::string name, owner, source;
+  std::string csv;     // the file as imported, kept for reproduction
+  std::string sha256;  // of csv
+  std::vector<v1::Measurement> rows;
 };
 
 struct SubmitOptions {
@@ -78,7 +87,7 @@ struct TokenRecord {
 
 class Store {
  public:
-  static constexpr int kSchemaVersion = 2;
+  static constexpr int kSchemaVersion = 3;
 
   // Opens (creating and migrating) the database.
   static Expected<std::unique_ptr<Store>> open(const std::string& path);
@@ -127,6 +136,12 @@ class Store {
   Expected<std::string> job_owner(int64_t id);
   // Deletes a finished job outside any sweep with its results and events.
   Outcome delete_job(int64_t id);
+
+  // Datasets. import_dataset stores all rows in one transaction (ALREADY_EXISTS when the
+  // name is taken); get_dataset finds by id, or by name when name is not empty.
+  Expected<v1::Dataset> import_dataset(const NewDataset& dataset);
+  Expected<v1::Dataset> get_dataset(int64_t id, const std::string& name);
+  Expected<v1::ListDatasetsResponse> list_datasets(const v1::ListDatasetsRequest& request);
 
   // Tokens. add_token returns the token text, shown once; only its hash is kept.
   Expected<std::string> add_token(const std::string& user, Role role, int64_t expires_unix_ms,

@@ -1,6 +1,6 @@
 #pragma once
-// A sweep is the cartesian product of its axes times its replicates: every combination
-// of values, each run with seeds base.seed, base.seed + 1, ... (base 1 when unset, so
+// A sweep is the cartesian product of its axes (or an explicit list of points) times its
+// replicates: every combination of values, each run with seeds base.seed, base.seed + 1, ... (base 1 when unset, so
 // that replicate 0 never shares a seed with an unseeded default).
 #include <map>
 #include <string>
@@ -17,8 +17,9 @@ struct SweepMember {
   int replicate = 0;
 };
 
-// Validates axes and size (empty, unknown or repeated parameter, unparsable value,
-// more than max_jobs jobs: INVALID_ARGUMENT naming the field) and expands.
+// Validates axes or points and size (empty, unknown or repeated parameter, unparsable
+// value, both axes and points, more than max_jobs jobs: INVALID_ARGUMENT naming the
+// field) and expands.
 Expected<std::vector<SweepMember>> expand_sweep(const v1::SubmitSweepRequest& request, int max_jobs);
 
 }  // namespace dem::server

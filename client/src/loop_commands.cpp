@@ -1,0 +1,231 @@
+#include "loop_commands.hpp"
+
+#include <cmath>
+#include <iostream>
+
+#include "dem/loop/loop.hpp"
+#include "dem/loop/synth.hpp"
+#include "dem/server/params_text.hpp"
+#include "server_simulator.hpp"
+
+#ifndef DEM_CODE_VERSION
+#define DEM_CODE_VERSION "unknown"
+#endif
+
+namespace dem::client {
+
+namespace {
+
+constexpr int kExitOk = 0;
+constexpr int kExitFailed = 1;  // the loop or a run failed
+constexpr int kExitUsage = 2;
+
+// --set key=value: numeric Params go to the fixed numbers, the rest (rolling_model, ...)
+// to the fixed options. Each is checked against spec.proto here, naming the key.
+bool split_sets(const std::vector<std::string>& sets, loop::ParamMap& params, loop::OptionMap& options) {
+  for (const auto& kv : sets) {
+    const auto eq = kv.find('=');
+    if (eq == std::string::npos) {
+      std::cerr << "demctl: --set " << kv << ": expected key=value\n";
+      return false;
+    }
+    const std::string key = kv.substr(0, eq), value = kv.substr(eq + 1);
+    v1::Params scratch;
+    if (auto o = server::set_param(scratch, key, value, "--set " + key); !o.ok()) {
+      std::cerr << "demctl: " << o.error().to_string() << "\n";
+      return false;
+    }
+    double x = 0;
+    if (loop::parse_number(value, x))
+      params[key] = x;
+    else
+      options[key] = value;
+  }
+  return true;
+}
+
+std::unique_ptr<ServerSimulator> make_simulator(Connection& c, const DemLoopFlags& dem, const std::string& tag) {
+  ServerSimulatorOptions o;
+  o.server = c.server;
+  o.preset = dem.preset;
+  o.owner = dem.owner;
+  o.tag = tag;
+  o.priority = dem.priority;
+  o.progress = &std::cerr;
+  return std::make_unique<ServerSimulator>(c.stub, [&c] { return c.context(true); }, o);
+}
+
+}  // namespace
+
+loop::Dataset to_loop_dataset(const v1::Dataset& d) {
+  loop::Dataset out;
+  out.name = d.name();
+  for (const auto& m : d.measurements()) {
+    loop::Measurement r;
+    r.moisture_pct = m.moisture_percent();
+    r.observable = m.observable();
+    r.value = m.value();
+    r.uncertainty = m.uncertainty();
+    r.uncertainty_assumed = m.uncertainty_assumed();
+    r.feeder = m.feeder();
+    r.rps = m.rps() > 0 ? m.rps() : loop::kNan;
+    r.source = m.source();
+    r.note = m.note();
+    r.row = m.line();
+    out.rows.push_back(std::move(r));
+  }
+  return out;
+}
+
+int import_dataset(Connection& c, const std::string& path, const std::string& name, const std::string& source,
+                   const std::string& owner) {
+  bool ok = false;
+  const std::string text = loop::read_text_file(path, ok);
+  if (!ok) return std::cerr << "demctl: cannot read " << path << "\n", kExitUsage;
+  // Checked here first, so a bad file is refused without a round trip; the server checks
+  // again with the same parser (it trusts no client).
+  if (auto parsed = loop::parse_dataset_csv(text, name); !parsed.ok()) {
+    std::cerr << "demctl: " << path << " refused, nothing imported: " << parsed.error().to_string() << "\n";
+    return kExitUsage;
+  }
+  v1::ImportDatasetRequest req;
+  req.set_name(name);
+  req.set_csv(text);
+  req.set_source(source.empty() ? path : source);
+  req.set_owner(owner);
+  v1::Dataset resp;
+  auto ctx = c.context(true);
+  const auto st = c.stub.ImportDataset(ctx.get(), req, &resp);
+  if (!st.ok()) return c.report(st);
+  if (c.format == Format::kJson)
+    std::cout << nlohmann::json{{"dataset_id", resp.id()}, {"name", resp.name()},
+                                {"measurements", resp.measurement_count()}, {"sha256", resp.sha256()}}
+                     .dump(2)
+              << "\n";
+  else
+    std::cout << "dataset " << resp.id() << " \"" << resp.name() << "\": " << resp.measurement_count()
+              << " measurements imported\n";
+  return kExitOk;
+}
+
+int list_datasets(Connection& c, int limit) {
+  v1::ListDatasetsRequest req;
+  req.set_page_size(limit);
+  v1::ListDatasetsResponse resp;
+  auto ctx = c.context(true);
+  const auto st = c.stub.ListDatasets(ctx.get(), req, &resp);
+  if (!st.ok()) return c.report(st);
+  if (c.format == Format::kJson) {
+    nlohmann::json arr = nlohmann::json::array();
+    for (const auto& d : resp.datasets())
+      arr.push_back({{"id", d.id()}, {"name", d.name()}, {"owner", d.owner()}, {"source", d.source()},
+                     {"measurements", d.measurement_count()}, {"created", iso_time(d.created_unix_ms())},
+                     {"sha256", d.sha256()}});
+    std::cout << nlohmann::json{{"datasets", arr}}.dump(2) << "\n";
+    return kExitOk;
+  }
+  Table t{{"id", "name", "owner", "measurements", "created", "source"}, {}};
+  for (const auto& d : resp.datasets())
+    t.rows.push_back({std::to_string(d.id()), d.name(), d.owner(), std::to_string(d.measurement_count()),
+                      iso_time(d.created_unix_ms()), d.source()});
+  std::cout << render(t, c.format);
+  return kExitOk;
+}
+
+namespace {
+
+bool fetch_dataset(Connection& c, const std::string& which, v1::Dataset& out, int& rc) {
+  v1::GetDatasetRequest req;
+  const std::string digits = which.size() > 1 && which[0] == '#' ? which.substr(1) : which;
+  const bool numeric = !digits.empty() && digits.find_first_not_of("0123456789") == std::string::npos;
+  if (numeric)
+    req.set_id(std::stoll(digits));
+  else
+    req.set_name(which);
+  auto ctx = c.context(true);
+  const auto st = c.stub.GetDataset(ctx.get(), req, &out);
+  if (!st.ok()) {
+    rc = c.report(st);
+    return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+int show_dataset(Connection& c, const std::string& which, bool csv) {
+  v1::Dataset d;
+  int rc = 0;
+  if (!fetch_dataset(c, which, d, rc)) return rc;
+  const loop::Dataset ds = to_loop_dataset(d);
+  if (csv) {
+    std::cout << loop::write_dataset_csv(ds);
+    return kExitOk;
+  }
+  if (c.format == Format::kJson) {
+    nlohmann::json rows = nlohmann::json::array();
+    for (const auto& m : ds.rows)
+      rows.push_back({{"moisture_pct", m.moisture_pct}, {"observable", m.observable}, {"value", m.value},
+                      {"uncertainty", m.uncertainty}, {"uncertainty_assumed", m.uncertainty_assumed},
+                      {"feeder", m.feeder}, {"rps", json_number(m.rps)}, {"source", m.source}, {"note", m.note},
+                      {"line", m.row}});
+    std::cout << nlohmann::json{{"id", d.id()}, {"name", d.name()}, {"owner", d.owner()}, {"source", d.source()},
+                                {"sha256", d.sha256()}, {"measurements", rows}}
+                     .dump(2)
+              << "\n";
+    return kExitOk;
+  }
+  Table t{{"moisture_pct", "observable", "value", "uncertainty", "feeder", "rps", "source"}, {}};
+  for (const auto& m : ds.rows)
+    t.rows.push_back({number(m.moisture_pct), m.observable, number(m.value),
+                      number(m.uncertainty) + (m.uncertainty_assumed ? " (assumed)" : ""), m.feeder,
+                      std::isfinite(m.rps) ? number(m.rps) : "", m.source});
+  std::cout << "dataset " << d.id() << " \"" << d.name() << "\" (" << d.measurement_count() << " measurements)\n"
+            << render(t, c.format);
+  return kExitOk;
+}
+
+int run_loop_command(Connection& c, const std::string& which, const DemLoopFlags& dem, const loop::RunFlags& run,
+                     const std::string& command) {
+  v1::Dataset d;
+  int rc = 0;
+  if (!fetch_dataset(c, which, d, rc)) return rc;
+  const loop::Dataset ds = to_loop_dataset(d);
+  auto opt = loop::loop_options_from_flags(run);
+  if (!opt.ok()) return std::cerr << "demctl: " << opt.error().to_string() << "\n", kExitUsage;
+  if (!split_sets(dem.sets, opt->fixed_params, opt->fixed_options)) return kExitUsage;
+  auto sim = make_simulator(c, dem, "loop " + ds.name);
+  std::cerr << "demctl: loop on dataset " << d.id() << " \"" << ds.name << "\" (" << ds.rows.size()
+            << " measurements), DEM preset " << dem.preset << ", at most " << opt->max_simulations
+            << " simulations\n";
+  auto rep = loop::run_loop(ds, *sim, *opt);
+  if (!rep.ok()) return std::cerr << "demctl: loop failed: " << rep.error().to_string() << "\n", kExitFailed;
+  rep->reproduction["dataset_id"] = d.id();
+  rep->reproduction["dataset_sha256"] = d.sha256();
+  if (auto st = loop::write_loop_outputs(*rep, ds, run, command, DEM_CODE_VERSION); !st.ok())
+    return std::cerr << "demctl: " << st.error().to_string() << "\n", kExitFailed;
+  return kExitOk;
+}
+
+int synth_command(Connection& c, const loop::SynthFlags& flags, const DemLoopFlags& dem, const std::string& import_as,
+                  const std::string& command) {
+  auto spec = loop::synth_spec_from_flags(flags);
+  if (!spec.ok()) return std::cerr << "demctl: " << spec.error().to_string() << "\n", kExitUsage;
+  loop::OptionMap fixed_options;
+  if (!split_sets(dem.sets, spec->fixed, fixed_options)) return kExitUsage;
+  for (const auto& [k, v] : fixed_options) spec->options.emplace(k, v);
+  auto sim = make_simulator(c, dem, "synth " + flags.out);
+  auto res = loop::synthesize(*spec, *sim);
+  if (!res.ok()) return std::cerr << "demctl: synth failed: " << res.error().to_string() << "\n", kExitFailed;
+  res->truth["simulator"] = sim->describe();
+  const auto cost = sim->cost();
+  res->truth["simulations"] = cost.simulations;
+  res->truth["reused"] = cost.reused;
+  res->truth["wall_s"] = cost.wall_s;
+  if (auto st = loop::write_synth_outputs(*res, flags, command, DEM_CODE_VERSION); !st.ok())
+    return std::cerr << "demctl: " << st.error().to_string() << "\n", kExitFailed;
+  if (!import_as.empty()) return import_dataset(c, flags.out, import_as, "demctl synth (truth: " + flags.truth + ")", dem.owner);
+  return kExitOk;
+}
+
+}  // namespace dem::client
