@@ -16,7 +16,7 @@ namespace dem {
 namespace {
 
 constexpr char kMagic[8] = {'D', 'E', 'M', 'C', 'K', 'P', 'T', '\0'};
-constexpr std::uint32_t kFormatVersion = 2;
+constexpr std::uint32_t kFormatVersion = 3;  // 3: inserters keep their skipped count
 
 class Writer {
  public:
@@ -92,6 +92,7 @@ Status System::save_checkpoint(const std::string& path) const {
     for (const Inserter& ins : inserters_) {
       w.pod(ins.rng.state());
       w.pod(ins.inserted);
+      w.pod(ins.skipped);
       w.pod(ins.next_time);
     }
     for (const auto& log : deletion_logs_) w.vec(log);
@@ -137,7 +138,7 @@ Status System::load_checkpoint(const std::string& path) {
   ok = ok && r.vec(wall_slots_);
   for (Inserter& ins : inserters_) {
     std::array<std::uint64_t, 4> st{};
-    ok = ok && r.pod(st) && r.pod(ins.inserted) && r.pod(ins.next_time);
+    ok = ok && r.pod(st) && r.pod(ins.inserted) && r.pod(ins.skipped) && r.pod(ins.next_time);
     ins.rng.set_state(st);
   }
   for (auto& log : deletion_logs_) ok = ok && r.vec(log);

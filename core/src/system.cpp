@@ -476,7 +476,7 @@ void System::insert_particles() {
     if (time_ + 1e-15 < ins.next_time || time_ > s.end_time) continue;
     // How many the rate asks for by now, less those already inserted.
     const double elapsed = std::min(time_, s.end_time) - s.start_time;
-    std::int64_t want = std::int64_t(std::floor(s.rate * elapsed + 1e-9)) - ins.inserted;
+    std::int64_t want = std::int64_t(std::floor(s.rate * elapsed + 1e-9)) - ins.inserted - ins.skipped;
     if (s.max_count >= 0) want = std::min(want, s.max_count - ins.inserted);
     ins.next_time += s.interval;
     if (want <= 0) continue;
@@ -536,7 +536,12 @@ void System::insert_particles() {
         bins[std::size_t(g.cell_of(x))].push_back(std::uint32_t(nx.size() - 1));
         placed = true;
       }
-      if (placed) ++ins.inserted; else ++stats_.insertion_skipped;
+      if (placed) {
+        ++ins.inserted;
+      } else {
+        ++ins.skipped;
+        ++stats_.insertion_skipped;
+      }
     }
   }
 }

@@ -341,6 +341,43 @@ TEST(Insertion, InsertsAtTheRateWithoutOverlapsAndOutletWeighsWhatLeaves) {
   EXPECT_LE(sys->live_particles(), live);
 }
 
+// A particle that finds no free spot is given up, not carried over: while the region is
+// full the inserter places fewer, and when it clears the rate holds again, with no
+// burst of the backlog (LIGGGHTS's insert/rate/region behaves so too).
+TEST(Insertion, AFullRegionSkipsParticlesAndNeverBurstsLater) {
+  SystemConfig c = test::base_config(2e-6);
+  c.domain_lo = Vec3(-0.02, -0.02, -0.02);
+  c.domain_hi = Vec3(0.02, 0.02, 0.02);
+  auto sys = test::make(c);  // no gravity: what is inserted stays where it was put
+  InsertionSpec ins;
+  ins.name = "small box";
+  ins.lo = Vec3(0, 0, 0);
+  ins.hi = Vec3(0.003, 0.003, 0.001);  // room for 9 spheres of 1 mm, at most
+  ins.rate = 100000;
+  ins.interval = 1e-3;  // batches of 100
+  ins.size.diameter = 1e-3;
+  ins.attempts_per_particle = 50;
+  ASSERT_TRUE(sys->add_inserter(ins).ok());
+  ASSERT_TRUE(sys->add_deletion_region(DeletionSpec{"sink", Vec3(0.01, -0.02, -0.02), Vec3(0.02, 0.02, 0.02)}).ok());
+  ASSERT_TRUE(sys->run(2500).ok());  // batches at t = 0 .. 5 ms
+  const std::int64_t placed = sys->inserted(0);
+  EXPECT_GT(placed, 0);
+  EXPECT_LE(placed, 9);
+  EXPECT_EQ(placed + sys->insertion_skipped(0), 500);  // every scheduled particle placed or given up
+  // Clear the region: send everything into the sink. Later batches ask for one
+  // interval's worth each (100), not for the ~490 given up; the tally stays exact.
+  auto& p = sys->mutable_particles();
+  for (std::size_t i = 0; i < p.size(); ++i) p.v[i] = Vec3(40.0, 0, 0);
+  sys->invalidate_lists();
+  ASSERT_TRUE(sys->run(1000).ok());  // 2 ms; at 40 m/s the first ones reach the sink in 0.25 ms
+  const std::int64_t later = sys->inserted(0) - placed;
+  EXPECT_EQ(sys->live_particles(), std::size_t(later));
+  EXPECT_GE(later, 1);
+  EXPECT_LE(later, 9);
+  const std::int64_t scheduled = sys->inserted(0) + sys->insertion_skipped(0);
+  EXPECT_TRUE(scheduled == 600 || scheduled == 700) << scheduled;
+}
+
 // A wall's velocity ω × r enters friction: a sphere resting on a turntable (a plane turning
 // about its normal) is dragged until its surface no longer slips on the turning plane,
 // v + ω_p × (−R n) = Ω × r_contact (it then rolls on the table, as a ball on a turntable

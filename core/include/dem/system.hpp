@@ -70,7 +70,10 @@ struct InsertionSpec {
   Vec3 velocity = Vec3::Zero();
   SizeDistribution size;
   std::uint64_t seed = 1;
-  int attempts_per_particle = 30;             // random tries before a particle is skipped
+  // Random tries before a particle is skipped. A skipped particle is given up, not
+  // carried over: a region kept full inserts fewer, never a burst once it clears (so the
+  // rate is an upper bound at every moment; LIGGGHTS's insert/rate/region does the same).
+  int attempts_per_particle = 30;
 };
 
 // A box whose particles are removed and weighed (an open outlet onto a load cell).
@@ -148,6 +151,7 @@ class System {
   const std::vector<MassSample>& deletion_log(int id) const { return deletion_logs_[std::size_t(id)]; }
   const std::vector<MassSample>& plane_log(int id) const { return plane_logs_[std::size_t(id)]; }
   std::int64_t inserted(int inserter) const { return inserters_[std::size_t(inserter)].inserted; }
+  std::int64_t insertion_skipped(int inserter) const { return inserters_[std::size_t(inserter)].skipped; }
 
   // Energies (J): translational + rotational kinetic; gravitational (−Σ m g·x); elastic
   // energy stored in normal and tangential springs of current contacts.
@@ -170,6 +174,7 @@ class System {
     InsertionSpec spec;
     Random rng;
     std::int64_t inserted = 0;
+    std::int64_t skipped = 0;  // found no free spot; given up, not retried later
     double next_time = 0;
   };
   struct WallContactSlot {
