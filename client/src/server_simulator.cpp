@@ -1,5 +1,7 @@
 #include "server_simulator.hpp"
 
+#include "dem/server/params_text.hpp"
+
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -79,6 +81,7 @@ nlohmann::json ServerSimulator::describe() const {
           {"preset", opt_.preset},
           {"code_version", code_version_.empty() ? "unknown (no job ran)" : code_version_},
           {"sweep_ids", sweep_ids_},
+          {"failed_runs", failed_runs_},
           {"note", opt_.preset == "paper" ? "the seed's scale"
                                           : "preset '" + opt_.preset +
                                                 "': a reduced-scale model (coarser particles, shorter runs), "
@@ -117,7 +120,11 @@ Result<ServerSimulator::Submitted> ServerSimulator::submit(const loop::SimReques
       std::this_thread::sleep_for(std::chrono::seconds(5));
       continue;
     }
-    if (!st.ok()) return from_status(st, "submitting a " + std::string(loop::experiment_name(experiment)) + " sweep");
+    if (!st.ok()) {
+      Error e = from_status(st, "submitting a " + std::string(loop::experiment_name(experiment)) + " sweep");
+      if (st.error_code() == grpc::StatusCode::INVALID_ARGUMENT) e.code = Error::Code::kInvalidArgument;
+      return e;
+    }
     Submitted s;
     s.sweep_id = resp.sweep().id();
     s.experiment = std::string(loop::experiment_name(experiment));
@@ -134,6 +141,25 @@ Result<ServerSimulator::Submitted> ServerSimulator::submit(const loop::SimReques
     sweep_ids_.push_back(s.sweep_id);
     return s;
   }
+}
+
+Status ServerSimulator::submit_all(const loop::SimRequest& request, const std::vector<size_t>& points,
+                                   loop::Experiment experiment, uint64_t first_seed, int replicates,
+                                   std::vector<Submitted>& out) {
+  auto s = submit(request, points, experiment, first_seed, replicates);
+  if (s.ok()) {
+    out.push_back(std::move(*s));
+    return {};
+  }
+  if (s.error().code != Error::Code::kInvalidArgument) return s.error();
+  if (points.size() == 1) {
+    warnings_.push_back(std::string(loop::experiment_name(experiment)) + " point " + request.points[points[0]].key() +
+                        " refused by the server, left out: " + s.error().message);
+    return {};
+  }
+  for (size_t i : points)
+    if (auto st = submit_all(request, {i}, experiment, first_seed, replicates, out); !st.ok()) return st;
+  return {};
 }
 
 Status ServerSimulator::wait(const std::vector<Submitted>& sweeps, const std::string& stage) {
@@ -193,9 +219,8 @@ Result<std::vector<loop::SimOutcome>> ServerSimulator::evaluate(const loop::SimR
       for (size_t from = 0; from < idx.size(); from += per_sweep) {
         const std::vector<size_t> chunk(idx.begin() + static_cast<std::ptrdiff_t>(from),
                                         idx.begin() + static_cast<std::ptrdiff_t>(std::min(idx.size(), from + per_sweep)));
-        auto s = submit(request, chunk, experiment, first_seed, replicates);
-        if (!s.ok()) return s.error();
-        sweeps.push_back(std::move(*s));
+        if (auto st = submit_all(request, chunk, experiment, first_seed, replicates, sweeps); !st.ok())
+          return st.error();
       }
     }
   }
@@ -229,9 +254,13 @@ Result<std::vector<loop::SimOutcome>> ServerSimulator::evaluate(const loop::SimR
         return Error{Error::Code::kInternal, "server", "job " + std::to_string(s.job_ids[j]) + " has no result entry"};
       const auto& e = *it->second;
       if (e.state() != v1::JOB_STATE_SUCCEEDED) {
-        return Error{Error::Code::kNumericalFailure, "job " + std::to_string(e.job_id()),
-                     std::string(loop::experiment_name(request.points[s.point_of_job[j]].experiment)) + " run " +
-                         request.points[s.point_of_job[j]].key() + " did not succeed: " + e.error().message()};
+        // One run's failure (e.g. a blow-up at an extreme point) is not the loop's: the
+        // point goes on with the replicates that ran, or without data.
+        ++failed_runs_;
+        warnings_.push_back("job " + std::to_string(e.job_id()) + " (" + request.points[s.point_of_job[j]].key() +
+                            ", replicate " + std::to_string(e.replicate()) + ") " +
+                            server::state_name(e.state()) + ", left out: " + e.error().message());
+        continue;
       }
       if (code_version_.empty()) code_version_ = e.result().provenance().code_version();
       if (e.result().provenance().wall_seconds() > 0 && !s.cached[j])

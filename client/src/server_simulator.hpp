@@ -37,6 +37,7 @@ class ServerSimulator final : public loop::Simulator {
   Result<std::vector<loop::SimOutcome>> evaluate(const loop::SimRequest& request) override;
   loop::SimCost cost() const override { return cost_; }
   nlohmann::json describe() const override;
+  std::vector<std::string> warnings() const override { return warnings_; }
 
   const std::vector<int64_t>& sweep_ids() const { return sweep_ids_; }
 
@@ -50,6 +51,10 @@ class ServerSimulator final : public loop::Simulator {
   };
   Result<Submitted> submit(const loop::SimRequest& request, const std::vector<size_t>& points,
                            loop::Experiment experiment, uint64_t first_seed, int replicates);
+  // As submit, but a point the server refuses (INVALID_ARGUMENT: e.g. too many particles
+  // at that point) is submitted alone and left out with a warning instead of failing all.
+  Status submit_all(const loop::SimRequest& request, const std::vector<size_t>& points, loop::Experiment experiment,
+                    uint64_t first_seed, int replicates, std::vector<Submitted>& out);
   Status wait(const std::vector<Submitted>& sweeps, const std::string& stage);
 
   v1::DemService::Stub& stub_;
@@ -57,6 +62,8 @@ class ServerSimulator final : public loop::Simulator {
   ServerSimulatorOptions opt_;
   loop::SimCost cost_;
   std::vector<int64_t> sweep_ids_;
+  std::vector<std::string> warnings_;
+  int failed_runs_ = 0;
   std::string code_version_;
   int max_sweep_jobs_ = 1000;
 };

@@ -34,7 +34,9 @@ std::vector<Candidate> default_candidates() {
        "particle-wall adhesion as a multiple of the particle-particle adhesion"},
       {"moisture_friction", "friction_pp", false, 0.2, 0.8, 0.36, "-", {},
        "particle-particle Coulomb friction (moisture-dependent when fitted linear in moisture)"},
-      {"size_distribution", "size_spread", false, 0.0, 0.5, 0.0, "-", {{"size_distribution", "lognormal"}},
+      // Up to 0.2: the clipped lognormal spans median x e^(+-3 sigma), and at the coarse
+      // presets a wider one puts particles larger than the feeder's channel (13.5 mm deep).
+      {"size_distribution", "size_spread", false, 0.0, 0.2, 0.0, "-", {{"size_distribution", "lognormal"}},
        "lognormal size distribution, sigma of ln d"},
   };
 }
@@ -1199,6 +1201,7 @@ Result<LoopReport> Engine::run() {
                         {"fixed_options", opt_.fixed_options},
                         {"candidates", cands}}}};
   rep.warnings = warnings_;
+  for (const auto& w : sim_.warnings()) rep.warnings.push_back("simulator: " + w);
   return rep;
 }
 

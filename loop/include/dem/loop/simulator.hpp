@@ -61,11 +61,16 @@ class Simulator {
  public:
   virtual ~Simulator() = default;
   virtual std::string name() const = 0;
-  // Outcomes in the order of request.points. An error fails the whole batch.
+  // Outcomes in the order of request.points. An error fails the whole batch; a single run
+  // that fails may instead be left out (its point then has fewer replicates, or none:
+  // an empty outcome), reported through warnings().
   virtual Result<std::vector<SimOutcome>> evaluate(const SimRequest& request) = 0;
   virtual SimCost cost() const = 0;
   // What a reader needs to reproduce its numbers (code version, preset, model).
   virtual nlohmann::json describe() const = 0;
+  // Runs that gave no result (unstable, refused) and were left out of their point's
+  // estimate, as sentences; the loop's report lists them.
+  virtual std::vector<std::string> warnings() const { return {}; }
 };
 
 }  // namespace dem::loop
