@@ -30,6 +30,11 @@ v1::JobKind kind_of(loop::Experiment e) {
 // so equal spec hashes, which is what lets the database answer a repeated point.
 std::string number_text(double v) {
   char buf[32];
+  // Whole numbers as integers, so that integer fields (max_particles, ...) parse them.
+  if (v == std::trunc(v) && std::abs(v) < 1e15) {
+    std::snprintf(buf, sizeof buf, "%.0f", v);
+    return buf;
+  }
   for (int precision = 1; precision <= 17; ++precision) {
     std::snprintf(buf, sizeof buf, "%.*g", precision, v);
     if (std::strtod(buf, nullptr) == v) break;
