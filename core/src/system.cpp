@@ -176,6 +176,20 @@ namespace dem {
 
 std::size_t System::live_particles() const { return p_.size() - std::size_t(parked_); }
 
+std::pair<std::size_t, double> System::remove_in_box(const Vec3& lo, const Vec3& hi) {
+  std::size_t count = 0;
+  double mass = 0;
+  for (std::size_t i = 0; i < p_.size(); ++i) {
+    if (p_.inv_mass[i] == 0) continue;
+    const Vec3& x = p_.x[i];
+    if ((x.array() < lo.array()).any() || (x.array() > hi.array()).any()) continue;
+    mass += p_.mass[i];
+    ++count;
+    remove_particle(i);
+  }
+  return {count, mass};
+}
+
 std::size_t System::contact_count() const {
   std::size_t c = 0;
   for (std::uint8_t a : pairs_.active) c += a;

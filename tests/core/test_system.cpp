@@ -378,6 +378,26 @@ TEST(Insertion, AFullRegionSkipsParticlesAndNeverBurstsLater) {
   EXPECT_TRUE(scheduled == 600 || scheduled == 700) << scheduled;
 }
 
+TEST(Removal, RemoveInBoxTakesExactlyTheParticlesInsideAndTheRunGoesOn) {
+  SystemConfig c = test::base_config(2e-6);
+  c.gravity = Vec3(0, 0, -9.81);
+  c.domain_lo = Vec3(-0.02, -0.02, -0.02);
+  c.domain_hi = Vec3(0.02, 0.02, 0.02);
+  auto sys = test::make(c);
+  for (int k = 0; k < 10; ++k)
+    ASSERT_TRUE(sys->add_particle(Vec3(0, 0, -0.0145 + 0.003 * k), Vec3::Zero(), 0.5e-3).ok());
+  // Centres at z = 0.0005 .. 0.0125 (k = 5..9) lie in the box z >= 0.
+  const auto [n, m] = sys->remove_in_box(Vec3(-0.01, -0.01, 0.0), Vec3(0.01, 0.01, 0.02));
+  EXPECT_EQ(n, 5u);
+  EXPECT_NEAR(m, 5 * test::sphere_mass(0.5e-3), 1e-15);
+  EXPECT_EQ(sys->live_particles(), 5u);
+  ASSERT_TRUE(sys->run(100).ok());
+  EXPECT_EQ(sys->live_particles(), 5u);
+  for (std::size_t i = 0; i < sys->particles().size(); ++i)
+    if (sys->particles().inv_mass[i] > 0) EXPECT_LT(sys->particles().x[i].z(), 0.0);
+  EXPECT_EQ(sys->remove_in_box(Vec3(-0.01, -0.01, 0.0), Vec3(0.01, 0.01, 0.02)).first, 0u);
+}
+
 // A wall's velocity ω × r enters friction: a sphere resting on a turntable (a plane turning
 // about its normal) is dragged until its surface no longer slips on the turning plane,
 // v + ω_p × (−R n) = Ω × r_contact (it then rolls on the table, as a ball on a turntable

@@ -12,6 +12,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "dem/contact/params.hpp"
@@ -136,6 +137,10 @@ class System {
   // For tests and set-up: direct access; call invalidate_lists() after moving particles.
   Particles& mutable_particles() { return p_; }
   void invalidate_lists() { lists_valid_ = false; forces_valid_ = false; }
+  // Takes away (unweighed, not through an outlet) every live particle whose centre lies
+  // in the box; returns their count and mass. For a job that stops a feed, e.g. empties
+  // a funnel when the pour ends.
+  std::pair<std::size_t, double> remove_in_box(const Vec3& lo, const Vec3& hi);
   double time() const { return time_; }
   std::int64_t step_count() const { return stats_.steps; }
   const SystemConfig& config() const { return cfg_; }

@@ -11,7 +11,8 @@
 // overflow_fraction of the mass poured has fallen off the table, twice running, once the
 // table holds at least a thin heap), or max_particles were poured, or sim_time passed;
 // "settling" until the kinetic energy per particle falls below settle_kinetic_energy x
-// m g d (or settle_time_max passed). Then the angle (analysis::measure_repose_angle) and
+// m g d (or settle_time_max passed); when settling begins, the particles still in the
+// funnel are taken away (the feed stops). Then the angle (analysis::measure_repose_angle) and
 // the heap core's packing (analysis::heap_core_packing) are measured on the particles on
 // the table below the funnel outlet.
 #include <algorithm>
@@ -146,6 +147,7 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
   std::int64_t poured = 0;
   int overflow_run = 0;
   double pour_end = -1, settle_end = -1, ke_rel = -1;
+  std::int64_t funnel_removed = 0;
   std::string stop_reason;
   std::vector<double> pour_series;  // time, poured particles, fallen g, ke_rel
   double wall_before = 0;
@@ -166,6 +168,7 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
     j["pour_end"] = pour_end;
     j["settle_end"] = settle_end;
     j["ke_rel"] = ke_rel;
+    j["funnel_removed"] = funnel_removed;
     j["stop_reason"] = stop_reason;
     j["pour_series"] = pour_series;
     j["pour_rng"] = rng_json(pourer.rng_state());
@@ -189,6 +192,7 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
       pour_end = j.at("pour_end");
       settle_end = j.at("settle_end");
       ke_rel = j.at("ke_rel");
+      funnel_removed = j.value("funnel_removed", std::int64_t{0});
       stop_reason = j.at("stop_reason");
       pour_series = j.at("pour_series").get<std::vector<double>>();
       pourer.set_rng_state(rng_from_json(j.at("pour_rng")));
@@ -238,6 +242,12 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
           phase = "settling";
           guard.set_phase(phase);
           pour_end = sys.time();
+          // The feed stops: what is still in the funnel and above it is taken away, as
+          // a tester's feed stops when its sieve stops. Left in, a funnel poured faster
+          // than its outlet discharges keeps feeding the heap for a second or more,
+          // and the heap cannot settle.
+          const Vec3 lo(sys.config().domain_lo.x(), sys.config().domain_lo.y(), s.funnel_z0);
+          funnel_removed = std::int64_t(sys.remove_in_box(lo, sys.config().domain_hi).first);
         }
       }
     } else if (phase == "settling" && sys.step_count() % kEnergyEvery == 0) {
@@ -318,6 +328,7 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
   add_scalar(r, "fallen_mass_g", fallen_kg(s) * 1e3, "g");
   add_scalar(r, "pour_time_s", pour_end, "s");
   add_scalar(r, "settle_time_s", settle_end - pour_end, "s");
+  add_scalar(r, "funnel_removed_particles", double(funnel_removed), "1");
   add_scalar(r, "settled", ke_rel >= 0 && ke_rel < p.settle_kinetic_energy() ? 1.0 : 0.0, "1");
   add_scalar(r, "kinetic_energy_rel", ke_rel, "1");
   add_scalar(r, "heap_apex_height_m", have_heap ? heap.mean_intercept : std::nan(""), "m");
@@ -334,6 +345,7 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
                   "; funnel outlet " +
                   fmt(p.funnel_outlet_diameter() * 1e3) + " mm at " + fmt(p.funnel_height() * 1e3) +
                   " mm above the table, top " + fmt(p.funnel_top_diameter() * 1e3) + " mm, walls 30 deg from vertical");
+  notes.push_back(std::to_string(funnel_removed) + " particles still in the funnel when the pour stopped were taken away");
   notes.push_back("pour stopped at t = " + fmt(pour_end) + " s: " + stop_reason + "; settled to kinetic energy " +
                   fmt(ke_rel) + " m g d per particle at t = " + fmt(settle_end) + " s");
   if (!(ke_rel < p.settle_kinetic_energy())) notes.push_back("the heap did not reach the settling threshold within settle_time_max");
