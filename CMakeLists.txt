@@ -30,15 +30,18 @@ find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(Threads REQUIRED)
 
-# Code version recorded with every result (git describe when available).
-execute_process(COMMAND git describe --always --dirty --tags
-                WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}
-                OUTPUT_VARIABLE DEM_GIT_DESCRIBE OUTPUT_STRIP_TRAILING_WHITESPACE
-                ERROR_QUIET)
-if(NOT DEM_GIT_DESCRIBE)
-  set(DEM_GIT_DESCRIBE "unknown")
-endif()
-set(DEM_CODE_VERSION "${PROJECT_VERSION}+${DEM_GIT_DESCRIBE}")
+# Code version recorded with every result: the header dem/code_version.h, regenerated
+# from git at every build (cmake/code_version.cmake says why). Targets that record the
+# version link dem_code_version.
+set(DEM_CODE_VERSION_HEADER ${CMAKE_BINARY_DIR}/generated/dem/code_version.h)
+add_custom_target(dem_code_version_header ALL
+  COMMAND ${CMAKE_COMMAND} -DSRC=${CMAKE_SOURCE_DIR} -DOUT=${DEM_CODE_VERSION_HEADER}
+          -DVERSION=${PROJECT_VERSION} -P ${CMAKE_SOURCE_DIR}/cmake/code_version.cmake
+  BYPRODUCTS ${DEM_CODE_VERSION_HEADER}
+  COMMENT "Code version from git")
+add_library(dem_code_version INTERFACE)
+target_include_directories(dem_code_version INTERFACE ${CMAKE_BINARY_DIR}/generated)
+add_dependencies(dem_code_version dem_code_version_header)
 
 enable_testing()
 

@@ -3,4 +3,4 @@ add_executable(demctl src/main.cpp src/output.cpp src/loop_commands.cpp src/serv
 target_include_directories(demctl PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(demctl PRIVATE dem_service_common dem_loop dem_proto gRPC::grpc++ CLI11::CLI11
                       nlohmann_json::nlohmann_json)
-target_compile_definitions(demctl PRIVATE DEM_CODE_VERSION="${DEM_CODE_VERSION}")
+target_link_libraries(demctl PRIVATE dem_code_version)

@@ -8,5 +8,4 @@ target_include_directories(dem_loop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(dem_loop PUBLIC dem_core Eigen3::Eigen nlohmann_json::nlohmann_json CLI11::CLI11)
 
 add_executable(demloop src/demloop_main.cpp)
-target_link_libraries(demloop PRIVATE dem_loop CLI11::CLI11)
-target_compile_definitions(demloop PRIVATE DEM_CODE_VERSION="${DEM_CODE_VERSION}")
+target_link_libraries(demloop PRIVATE dem_loop CLI11::CLI11 dem_code_version)

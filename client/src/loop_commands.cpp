@@ -8,9 +8,7 @@
 #include "dem/server/params_text.hpp"
 #include "server_simulator.hpp"
 
-#ifndef DEM_CODE_VERSION
-#define DEM_CODE_VERSION "unknown"
-#endif
+#include "dem/code_version.h"  // generated at build time: DEM_CODE_VERSION
 
 namespace dem::client {
 

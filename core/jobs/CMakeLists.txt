@@ -14,9 +14,8 @@ add_library(dem_jobs STATIC
   src/run_job.cpp
   src/spec.cpp)
 target_include_directories(dem_jobs PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(dem_jobs PUBLIC dem_core dem_proto dem_params PRIVATE nlohmann_json::nlohmann_json)
-# The code version recorded with every result (top-level CMakeLists.txt).
-set_source_files_properties(src/spec.cpp PROPERTIES COMPILE_DEFINITIONS "DEM_CODE_VERSION=\"${DEM_CODE_VERSION}\"")
+# dem_code_version: the code version recorded with every result (top-level CMakeLists.txt).
+target_link_libraries(dem_jobs PUBLIC dem_core dem_proto dem_params PRIVATE nlohmann_json::nlohmann_json dem_code_version)
 
 add_executable(demrun src/demrun_main.cpp)
 target_link_libraries(demrun PRIVATE dem_jobs CLI11::CLI11)

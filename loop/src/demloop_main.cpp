@@ -19,9 +19,7 @@
 #include <iostream>
 #include <sstream>
 
-#ifndef DEM_CODE_VERSION
-#define DEM_CODE_VERSION "unknown"
-#endif
+#include "dem/code_version.h"  // generated at build time: DEM_CODE_VERSION
 
 using namespace dem::loop;
 

@@ -14,9 +14,7 @@
 #include "dem/jobs/run_job.hpp"
 #include "dem/jobs/sha256.hpp"
 
-#ifndef DEM_CODE_VERSION
-#define DEM_CODE_VERSION "unknown"
-#endif
+#include "dem/code_version.h"  // generated at build time: DEM_CODE_VERSION
 
 namespace dem::jobs {
 namespace {
