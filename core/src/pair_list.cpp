@@ -163,4 +163,16 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
     for (std::uint32_t k = offsets[i]; k < offsets[i + 1]; ++k) rev_entry[fill[partner[k]]++] = k;
 }
 
+std::pair<std::size_t, std::size_t> PairList::row_range(int part, int parts) const {
+  const std::size_t n = offsets.size() - 1;
+  const std::size_t m = offsets[n];
+  auto row_at_share = [&](int share) -> std::size_t {
+    if (share <= 0) return 0;
+    if (share >= parts) return n;
+    const std::uint32_t target = std::uint32_t(m * std::size_t(share) / std::size_t(parts));
+    return std::size_t(std::lower_bound(offsets.begin(), offsets.end() - 1, target) - offsets.begin());
+  };
+  return {row_at_share(part), row_at_share(part + 1)};
+}
+
 }  // namespace dem

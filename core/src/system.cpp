@@ -272,7 +272,6 @@ void System::rebuild_wall_list(std::size_t w) {
 
 template <RollingModel kRoll, bool kBridge, bool kUniform>
 void System::pair_forces() {
-  const std::size_t n = p_.size();
   const contact::InteractionParams& pp = cfg_.pp;
   const double dt = cfg_.dt;
   const double reach = pp.reach();
@@ -283,72 +282,86 @@ void System::pair_forces() {
   const double u_r_eff = 0.5 * uniform_radius_;
   const double u_gamma = contact::normal_damping(pp.normal, 0.5 * uniform_mass_);
   const double u_i_roll = 0.5 * kSphereAboutContact * uniform_mass_ * uniform_radius_ * uniform_radius_;
-#pragma omp parallel for num_threads(threads()) schedule(dynamic, 256)
-  for (std::size_t i = 0; i < n; ++i) {
-    const Vec3 xi = p_.x[i];
-    const double ri = p_.radius[i];
-    // The row particle's own sum is kept in registers; the partner's share goes to the
-    // pair's slot and is gathered below.
-    Vec3 f_i = Vec3::Zero(), t_i = Vec3::Zero();
-    for (std::uint32_t k = L.offsets[i]; k < L.offsets[i + 1]; ++k) {
-      const std::uint32_t j = L.partner[k];
-      const Vec3 d = xi - p_.x[j];
-      const double rsum = kUniform ? 2.0 * uniform_radius_ : ri + p_.radius[j];
-      const double range = rsum + reach;
-      const double r2 = d.squaredNorm();
-      if (r2 >= range * range) {
-        if (L.active[k] || L.bridge[k]) {  // contact (or bridge) ended: drop its history
-          L.shear[k].setZero();
-          L.roll[k].setZero();
-          L.bridge[k] = 0;
-          L.active[k] = 0;
+  // Each thread takes one contiguous run of rows holding an equal share of the list
+  // entries: its particles, their pairs and (mostly) their partners stay in its own
+  // cache, and the integration loops (schedule static) touch the same particles. (A
+  // dynamic schedule interleaved small chunks between the threads and scaled 1.5x on
+  // 2 cores, against 1.8x now.)
+#pragma omp parallel num_threads(threads())
+  {
+    const auto [row_begin, row_end] = L.row_range(omp_get_thread_num(), omp_get_num_threads());
+    for (std::size_t i = row_begin; i < row_end; ++i) {
+      const Vec3 xi = p_.x[i];
+      const double ri = p_.radius[i];
+      // The row particle's own sum is kept in registers; the partner's share goes to the
+      // pair's slot and is gathered below.
+      Vec3 f_i = Vec3::Zero(), t_i = Vec3::Zero();
+      for (std::uint32_t k = L.offsets[i]; k < L.offsets[i + 1]; ++k) {
+        const std::uint32_t j = L.partner[k];
+        const Vec3 d = xi - p_.x[j];
+        const double rsum = kUniform ? 2.0 * uniform_radius_ : ri + p_.radius[j];
+        const double range = rsum + reach;
+        const double r2 = d.squaredNorm();
+        if (r2 >= range * range) {
+          if (L.active[k] || L.bridge[k]) {  // contact (or bridge) ended: drop its history
+            L.shear[k].setZero();
+            L.roll[k].setZero();
+            L.bridge[k] = 0;
+            L.active[k] = 0;
+          }
+          continue;
         }
-        continue;
-      }
-      const double dist = std::sqrt(r2);
-      contact::ContactGeometry g;
-      g.normal = d * (1.0 / dist);
-      g.overlap = rsum - dist;
-      if (g.overlap <= 0 && !(kBridge && L.bridge[k])) {
-        if (L.active[k]) {
-          L.shear[k].setZero();
-          L.roll[k].setZero();
-          L.active[k] = 0;
+        const double dist = std::sqrt(r2);
+        contact::ContactGeometry g;
+        g.normal = d * (1.0 / dist);
+        g.overlap = rsum - dist;
+        if (g.overlap <= 0 && !(kBridge && L.bridge[k])) {
+          if (L.active[k]) {
+            L.shear[k].setZero();
+            L.roll[k].setZero();
+            L.active[k] = 0;
+          }
+          continue;
         }
-        continue;
+        const double rj = p_.radius[j];
+        // Lever arms reach the contact point, which sits half the overlap inside each
+        // surface; with them, a pair turning as a rigid body has no slip at the contact.
+        g.radius_i = ri - 0.5 * g.overlap;
+        g.radius_j = rj - 0.5 * g.overlap;
+        if constexpr (kUniform) {
+          g.r_eff = u_r_eff;
+          g.gamma_n = u_gamma;
+          g.i_roll = u_i_roll;
+        } else {
+          g.r_eff = ri * rj / rsum;
+          g.gamma_n = contact::normal_damping(pp.normal, 1.0 / (p_.inv_mass[i] + p_.inv_mass[j]));
+          g.i_roll = 0;
+          if constexpr (kRoll == RollingModel::kEpsd)
+            g.i_roll = 1.0 / (1.0 / (kSphereAboutContact * p_.mass[i] * ri * ri) +
+                              1.0 / (kSphereAboutContact * p_.mass[j] * rj * rj));
+        }
+        g.v_rel = p_.v[i] - p_.v[j] - (g.radius_i * p_.w[i] + g.radius_j * p_.w[j]).cross(g.normal);
+        g.w_rel = p_.w[i] - p_.w[j];
+        const contact::ContactForce cf = contact::evaluate_contact<kRoll, kBridge>(
+            pp, g, dt, contact::ContactHistoryRef{L.shear[k], L.roll[k], L.bridge[k]});
+        f_i += cf.force;
+        t_i += cf.torque_i;
+        L.force[k] = cf.force;
+        L.torque_j[k] = cf.torque_j;
+        L.active[k] = 1;
       }
-      const double rj = p_.radius[j];
-      // Lever arms reach the contact point, which sits half the overlap inside each
-      // surface; with them, a pair turning as a rigid body has no slip at the contact.
-      g.radius_i = ri - 0.5 * g.overlap;
-      g.radius_j = rj - 0.5 * g.overlap;
-      if constexpr (kUniform) {
-        g.r_eff = u_r_eff;
-        g.gamma_n = u_gamma;
-        g.i_roll = u_i_roll;
-      } else {
-        g.r_eff = ri * rj / rsum;
-        g.gamma_n = contact::normal_damping(pp.normal, 1.0 / (p_.inv_mass[i] + p_.inv_mass[j]));
-        g.i_roll = 0;
-        if constexpr (kRoll == RollingModel::kEpsd)
-          g.i_roll = 1.0 / (1.0 / (kSphereAboutContact * p_.mass[i] * ri * ri) +
-                            1.0 / (kSphereAboutContact * p_.mass[j] * rj * rj));
-      }
-      g.v_rel = p_.v[i] - p_.v[j] - (g.radius_i * p_.w[i] + g.radius_j * p_.w[j]).cross(g.normal);
-      g.w_rel = p_.w[i] - p_.w[j];
-      const contact::ContactForce cf = contact::evaluate_contact<kRoll, kBridge>(
-          pp, g, dt, contact::ContactHistoryRef{L.shear[k], L.roll[k], L.bridge[k]});
-      f_i += cf.force;
-      t_i += cf.torque_i;
-      L.force[k] = cf.force;
-      L.torque_j[k] = cf.torque_j;
-      L.active[k] = 1;
+      p_.f[i] = f_i;
+      p_.t[i] = t_i;
     }
-    p_.f[i] = f_i;
-    p_.t[i] = t_i;
   }
-  // Gather: every particle adds the rows naming it, in list order, to its own row's sum
-  // (so its total is summed in an order fixed by the list, whatever the threads).
+  gather_pair_forces();
+}
+
+// Every particle adds the rows naming it, in list order, to its own row's sum (so its
+// total is summed in an order fixed by the list, whatever the threads), then gravity.
+void System::gather_pair_forces() {
+  const std::size_t n = p_.size();
+  const PairList& L = pairs_;
   const Vec3 g = cfg_.gravity;
 #pragma omp parallel for num_threads(threads()) schedule(static)
   for (std::size_t i = 0; i < n; ++i) {
@@ -382,7 +395,7 @@ void System::wall_forces_for(std::size_t w, const Shape& shape) {
   const std::int64_t step = stats_.steps;
   const std::int64_t key_base = std::int64_t(w) << 24;
   std::int64_t overflow = 0;
-#pragma omp parallel for num_threads(threads()) schedule(dynamic, 256) reduction(+ : overflow)
+#pragma omp parallel for num_threads(threads()) schedule(static) reduction(+ : overflow)
   for (std::size_t k = 0; k < cand.size(); ++k) {
     const std::size_t i = cand[k];
     WallLoad load;

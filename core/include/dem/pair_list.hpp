@@ -8,6 +8,7 @@
 // fixed by the list, whatever the number of threads: results are identical bit for bit
 // across thread counts, with no write races and no atomics.
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "dem/particles.hpp"
@@ -51,6 +52,9 @@ class PairList {
              const std::vector<std::int32_t>& new_to_old, int threads);
 
   std::size_t pair_count() const { return partner.size(); }
+  // Rows [first, second) of part `part` out of `parts` contiguous runs holding equal
+  // shares of the entries (how the pair loops split the work among threads).
+  std::pair<std::size_t, std::size_t> row_range(int part, int parts) const;
   void clear() { *this = PairList(); }
 
   // Row i: entries offsets[i] .. offsets[i+1]-1, partner j > i.

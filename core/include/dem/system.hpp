@@ -196,6 +196,7 @@ class System {
   void rebuild_wall_list(std::size_t w);
   void compute_forces();
   template <contact::RollingModel kRoll, bool kBridge, bool kUniform> void pair_forces();
+  void gather_pair_forces();
   template <contact::RollingModel kRoll, bool kBridge> void wall_forces();
   template <class Shape, contact::RollingModel kRoll, bool kBridge>
   void wall_forces_for(std::size_t w, const Shape& shape);
