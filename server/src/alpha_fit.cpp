@@ -1,5 +1,7 @@
 #include "dem/server/alpha_fit.hpp"
 
+#include "dem/analysis/stats.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -66,59 +68,36 @@ Expected<OriginLineFit> fit_through_origin(const std::vector<double>& x, const s
     return ServiceError{ServiceError::Code::kFailedPrecondition, "sweep_id",
                         "no succeeded feeder job with a feed rate to fit"};
   }
-  const auto n = static_cast<double>(x.size());
-  double sxx0 = 0, sxy0 = 0, sx = 0, sy = 0;
-  for (size_t i = 0; i < x.size(); ++i) {
-    sxx0 += x[i] * x[i];
-    sxy0 += x[i] * y[i];
-    sx += x[i];
-    sy += y[i];
-  }
-  if (sxx0 <= 0) {
+  // The fits are the core's (the same numbers the jobs and benchmarks report); the
+  // service adds the t test's p-value, which its API states.
+  auto origin = analysis::fit_line_through_origin(x, y);
+  if (!origin.ok()) {
     return ServiceError{ServiceError::Code::kFailedPrecondition, "params.rps",
                         "every speed is zero; alpha needs at least one non-zero rps"};
   }
   OriginLineFit fit;
-  fit.points = static_cast<int>(x.size());
-  fit.alpha = sxy0 / sxx0;
-  const double mx = sx / n, my = sy / n;
-  double ss_res = 0, ss_tot = 0, sxx = 0, sxy = 0;
-  for (size_t i = 0; i < x.size(); ++i) {
-    const double r = y[i] - fit.alpha * x[i];
-    ss_res += r * r;
-    ss_tot += (y[i] - my) * (y[i] - my);
-    sxx += (x[i] - mx) * (x[i] - mx);
-    sxy += (x[i] - mx) * (y[i] - my);
-  }
-  fit.alpha_stderr = x.size() >= 2 ? std::sqrt(ss_res / (n - 1) / sxx0) : kNaN;
-  fit.r_squared = ss_tot > 0 ? 1.0 - ss_res / ss_tot : (ss_res == 0 ? 1.0 : 0.0);
-
+  fit.points = origin->n;
+  fit.alpha = origin->slope;
+  fit.alpha_stderr = origin->slope_std_error;
+  fit.r_squared = origin->r_squared_centred;
   fit.intercept = kNaN;
   fit.intercept_stderr = kNaN;
   fit.intercept_p_value = kNaN;
-  if (sxx > 0) {
-    const double b = sxy / sxx;
-    fit.intercept = my - b * mx;
-    if (x.size() >= 3) {
-      double ss_free = 0;
-      double y_scale = 0;
-      for (size_t i = 0; i < x.size(); ++i) {
-        const double r = y[i] - fit.intercept - b * x[i];
-        ss_free += r * r;
-        y_scale = std::max(y_scale, std::fabs(y[i]));
-      }
-      const double s2 = ss_free / (n - 2);
-      fit.intercept_stderr = std::sqrt(s2 * (1.0 / n + mx * mx / sxx));
-      // An exact line: the intercept is zero or not up to rounding, nothing to test.
-      const double rounding = 1e-12 * std::max(y_scale, 1.0);
-      if (fit.intercept_stderr <= rounding) {
-        fit.intercept_p_value = std::fabs(fit.intercept) <= rounding ? 1.0 : 0.0;
-      } else {
-        fit.intercept_p_value = student_t_two_sided_p(fit.intercept / fit.intercept_stderr, n - 2);
-      }
-      fit.nonlinear = fit.intercept_p_value < significance;
-    }
+  auto line = analysis::fit_line(x, y);  // fails with fewer than 2 distinct speeds
+  if (!line.ok()) return fit;
+  fit.intercept = line->intercept;
+  if (line->dof < 1) return fit;
+  fit.intercept_stderr = line->intercept_std_error;
+  double y_scale = 0;
+  for (double v : y) y_scale = std::max(y_scale, std::fabs(v));
+  // An exact line: the intercept is zero or not up to rounding, nothing to test.
+  const double rounding = 1e-12 * std::max(y_scale, 1.0);
+  if (fit.intercept_stderr <= rounding) {
+    fit.intercept_p_value = std::fabs(fit.intercept) <= rounding ? 1.0 : 0.0;
+  } else {
+    fit.intercept_p_value = student_t_two_sided_p(fit.intercept / fit.intercept_stderr, line->dof);
   }
+  fit.nonlinear = fit.intercept_p_value < significance;
   return fit;
 }
 

@@ -13,22 +13,10 @@
 namespace dem::test {
 namespace {
 
-struct ShellRun {
-  int code = -1;
-  std::string out;
-};
-
 // Runs `cmd` with stderr merged into the output, unless `merge_stderr` is false (then
 // stderr is dropped: for commands whose stdout is a value).
-ShellRun shell(const std::string& cmd, bool merge_stderr = true) {
-  ShellRun r;
-  FILE* p = popen((cmd + (merge_stderr ? " 2>&1" : " 2>/dev/null")).c_str(), "r");
-  char buf[4096];
-  size_t n = 0;
-  while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
+CommandRun shell(const std::string& cmd, bool merge_stderr = true) {
+  return merge_stderr ? run_command_merged(cmd) : run_command(cmd, "/dev/null");
 }
 
 std::string trim(std::string s) {
@@ -80,7 +68,7 @@ class TlsAuthTest : public ::testing::Test {
     if (client_cert) f += " --cert " + certs_ + "/client.pem --key " + certs_ + "/client.key";
     return f;
   }
-  static ShellRun demctl(const std::string& args, const std::string& env = "") {
+  static CommandRun demctl(const std::string& args, const std::string& env = "") {
     return shell(env + " DEM_SERVER=127.0.0.1:" + std::to_string(port_) + " " + DEMCTL_PATH + " --timeout 5 " + args);
   }
 

@@ -166,16 +166,28 @@ struct CommandRun {
   int code = -1;
   std::string out, err;
 };
-inline CommandRun run_command(const std::string& command, const std::string& err_path) {
+// Runs `shell_line` through the shell; its stdout in `out`, its exit status in `code`
+// (-1 if it did not exit normally or could not be started).
+inline CommandRun run_shell_line(const std::string& shell_line) {
   CommandRun r;
-  FILE* p = popen((command + " 2>" + err_path).c_str(), "r");
+  FILE* p = popen(shell_line.c_str(), "r");
+  if (p == nullptr) return r;
   char buf[4096];
   size_t n = 0;
   while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
   const int status = pclose(p);
   r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+// Runs `command`; stderr goes to the file `err_path` and is returned in `err`.
+inline CommandRun run_command(const std::string& command, const std::string& err_path) {
+  CommandRun r = run_shell_line(command + " 2>" + err_path);
   r.err = read_all(err_path);
   return r;
 }
+
+// Runs `command` with its stderr merged into `out`.
+inline CommandRun run_command_merged(const std::string& command) { return run_shell_line(command + " 2>&1"); }
 
 }  // namespace dem::test

@@ -39,22 +39,7 @@ int free_port() {
   return ntohs(a.sin_port);
 }
 
-struct Shell {
-  int code = -1;
-  std::string out;
-};
-
-Shell sh(const std::string& cmd) {
-  Shell r;
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  if (p == nullptr) return r;
-  char buf[4096];
-  size_t n = 0;
-  while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+CommandRun sh(const std::string& cmd) { return run_command_merged(cmd); }
 
 std::string slurm_state(const std::string& sid) {
   const auto r = sh("scontrol show job -o " + sid);

@@ -322,16 +322,20 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
   double wall_before = 0;
   bool resumed = false;
 
+  // The job's scalar state, saved to and restored from the checkpoint by this one list.
+  auto state_fields = [&](auto&& field) {
+    field("phase", phase);
+    field("t_screw", t_screw);
+    field("m0", m0);
+    field("next_topup", next_topup);
+    field("next_sample", next_sample);
+    field("torque_sum", torque_sum);
+    field("torque_steps", torque_steps);
+  };
   auto state_json = [&](double wall_total) {
     nlohmann::json j;
     j["spec_hash"] = hash;
-    j["phase"] = phase;
-    j["t_screw"] = t_screw;
-    j["m0"] = m0;
-    j["next_topup"] = next_topup;
-    j["next_sample"] = next_sample;
-    j["torque_sum"] = torque_sum;
-    j["torque_steps"] = torque_steps;
+    save_state_fields(j, state_fields);
     j["topup_rng"] = rng_json(topup.rng_state());
     j["wall_seconds"] = wall_total;
     auto& arr = j["samples"] = nlohmann::json::array();
@@ -344,13 +348,7 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
     if (!st.ok()) return st.error();
     try {
       const nlohmann::json& j = *st;
-      phase = j.at("phase");
-      t_screw = j.at("t_screw");
-      m0 = j.at("m0");
-      next_topup = j.at("next_topup");
-      next_sample = j.at("next_sample");
-      torque_sum = j.at("torque_sum");
-      torque_steps = j.at("torque_steps");
+      restore_state_fields(j, state_fields);
       topup.set_rng_state(rng_from_json(j.at("topup_rng")));
       wall_before = j.at("wall_seconds");
       for (const auto& x : j.at("samples")) samples.push_back(sample_from_json(x));

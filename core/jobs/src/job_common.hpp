@@ -68,6 +68,19 @@ void add_scalar(v1::JobResult& r, const std::string& name, double value, const s
 void add_series(v1::JobResult& r, const std::string& name, const std::vector<std::string>& columns,
                 const std::vector<double>& row_major);
 
+// A job's own state as one list of named variables: `fields` is called with a visitor
+// taking (name, variable&), and the same list drives saving and restoring, so a field
+// cannot be saved and then forgotten on restore. Restoring throws (nlohmann::json's
+// exceptions) on a missing or mistyped field.
+template <class Fields>
+void save_state_fields(nlohmann::json& j, Fields&& fields) {
+  fields([&](const char* name, auto& value) { j[name] = value; });
+}
+template <class Fields>
+void restore_state_fields(const nlohmann::json& j, Fields&& fields) {
+  fields([&](const char* name, auto& value) { j.at(name).get_to(value); });
+}
+
 // JSON of a vector of doubles and back (the job state).
 nlohmann::json rng_json(const std::array<std::uint64_t, 4>& s);
 std::array<std::uint64_t, 4> rng_from_json(const nlohmann::json& j);

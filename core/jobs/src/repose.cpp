@@ -153,24 +153,28 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
   double wall_before = 0;
   bool resumed = false;
 
+  // The job's scalar state, saved to and restored from the checkpoint by this one list.
+  auto state_fields = [&](auto&& field) {
+    field("phase", phase);
+    field("pour_credit", pour_credit);
+    field("next_pour", next_pour);
+    field("next_check", next_check);
+    field("poured_mass_at_check", poured_mass_at_check);
+    field("fallen_at_check", fallen_at_check);
+    field("poured_mass", poured_mass);
+    field("poured", poured);
+    field("overflow_run", overflow_run);
+    field("pour_end", pour_end);
+    field("settle_end", settle_end);
+    field("ke_rel", ke_rel);
+    field("funnel_removed", funnel_removed);
+    field("stop_reason", stop_reason);
+    field("pour_series", pour_series);
+  };
   auto state_json = [&](double wall_total) {
     nlohmann::json j;
     j["spec_hash"] = hash;
-    j["phase"] = phase;
-    j["pour_credit"] = pour_credit;
-    j["next_pour"] = next_pour;
-    j["next_check"] = next_check;
-    j["poured_mass_at_check"] = poured_mass_at_check;
-    j["fallen_at_check"] = fallen_at_check;
-    j["poured_mass"] = poured_mass;
-    j["poured"] = poured;
-    j["overflow_run"] = overflow_run;
-    j["pour_end"] = pour_end;
-    j["settle_end"] = settle_end;
-    j["ke_rel"] = ke_rel;
-    j["funnel_removed"] = funnel_removed;
-    j["stop_reason"] = stop_reason;
-    j["pour_series"] = pour_series;
+    save_state_fields(j, state_fields);
     j["pour_rng"] = rng_json(pourer.rng_state());
     j["wall_seconds"] = wall_total;
     return j;
@@ -180,21 +184,7 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
     if (!st.ok()) return st.error();
     try {
       const nlohmann::json& j = *st;
-      phase = j.at("phase");
-      pour_credit = j.at("pour_credit");
-      next_pour = j.at("next_pour");
-      next_check = j.at("next_check");
-      poured_mass_at_check = j.at("poured_mass_at_check");
-      fallen_at_check = j.at("fallen_at_check");
-      poured_mass = j.at("poured_mass");
-      poured = j.at("poured");
-      overflow_run = j.at("overflow_run");
-      pour_end = j.at("pour_end");
-      settle_end = j.at("settle_end");
-      ke_rel = j.at("ke_rel");
-      funnel_removed = j.value("funnel_removed", std::int64_t{0});
-      stop_reason = j.at("stop_reason");
-      pour_series = j.at("pour_series").get<std::vector<double>>();
+      restore_state_fields(j, state_fields);
       pourer.set_rng_state(rng_from_json(j.at("pour_rng")));
       wall_before = j.at("wall_seconds");
     } catch (const std::exception& e) {

@@ -262,11 +262,12 @@ Aabb cylinder_box(const Vec3& a, const Vec3& e, double r, double s0, double s1) 
 }
 }  // namespace
 
-Result<CylinderInside> CylinderInside::make(const Vec3& axis_point, const Vec3& axis_dir, double radius,
-                                            double s0, double s1) {
+template <CylinderSide kSide>
+Result<Cylinder<kSide>> Cylinder<kSide>::make(const Vec3& axis_point, const Vec3& axis_dir, double radius,
+                                              double s0, double s1) {
   auto chk = check_cylinder(axis_point, axis_dir, radius, s0, s1);
   if (!chk.ok()) return chk.error();
-  CylinderInside c;
+  Cylinder c;
   c.axis_point_ = axis_point;
   c.axis_dir_ = chk->dir;
   c.radius_ = radius;
@@ -275,62 +276,36 @@ Result<CylinderInside> CylinderInside::make(const Vec3& axis_point, const Vec3& 
   return c;
 }
 
-int CylinderInside::query(const Vec3& p, double max_distance, SurfacePoint out[kMaxSurfacePoints]) const {
-  const Vec3 v = p - axis_point_;
-  const double s = v.dot(axis_dir_);
-  if (s < s0_ || s > s1_) return 0;
-  const Vec3 w = v - s * axis_dir_;
-  const double rho = w.norm();
-  const double d = radius_ - rho;  // inside the barrel the wall is radius - rho away
-  if (!(d < max_distance)) return 0;
-  const Vec3 u = rho > 0 ? Vec3(w / rho) : any_perpendicular(axis_dir_);
-  out[0].point = axis_point_ + s * axis_dir_ + radius_ * u;
-  out[0].normal = -u;  // from the wall towards the axis, where the particles are
-  out[0].distance = d;
-  out[0].element = 0;
-  return 1;
-}
-
-Aabb CylinderInside::bounds() const { return cylinder_box(axis_point_, axis_dir_, radius_, s0_, s1_); }
-
-bool CylinderInside::is_axisymmetric_about(const Vec3& axis_point, const Vec3& axis_dir) const {
-  return same_axis(axis_point_, axis_dir_, axis_point, axis_dir, radius_);
-}
-
-Result<CylinderOutside> CylinderOutside::make(const Vec3& axis_point, const Vec3& axis_dir,
-                                              double radius, double s0, double s1) {
-  auto chk = check_cylinder(axis_point, axis_dir, radius, s0, s1);
-  if (!chk.ok()) return chk.error();
-  CylinderOutside c;
-  c.axis_point_ = axis_point;
-  c.axis_dir_ = chk->dir;
-  c.radius_ = radius;
-  c.s0_ = s0;
-  c.s1_ = s1;
-  return c;
-}
-
-int CylinderOutside::query(const Vec3& p, double max_distance, SurfacePoint out[kMaxSurfacePoints]) const {
+template <CylinderSide kSide>
+int Cylinder<kSide>::query(const Vec3& p, double max_distance, SurfacePoint out[kMaxSurfacePoints]) const {
   const Vec3 v = p - axis_point_;
   const double s = v.dot(axis_dir_);
   if (s < s0_ || s > s1_) return 0;  // open ends: nothing beyond the axial range
   const Vec3 w = v - s * axis_dir_;
   const double rho = w.norm();
-  const double d = rho - radius_;
+  constexpr bool kInside = kSide == CylinderSide::kInside;
+  const double d = kInside ? radius_ - rho : rho - radius_;
   if (!(d < max_distance)) return 0;
   const Vec3 u = rho > 0 ? Vec3(w / rho) : any_perpendicular(axis_dir_);
   out[0].point = axis_point_ + s * axis_dir_ + radius_ * u;
-  out[0].normal = u;
+  out[0].normal = kInside ? Vec3(-u) : u;  // towards the side where the particles are
   out[0].distance = d;
   out[0].element = 0;
   return 1;
 }
 
-Aabb CylinderOutside::bounds() const { return cylinder_box(axis_point_, axis_dir_, radius_, s0_, s1_); }
+template <CylinderSide kSide>
+Aabb Cylinder<kSide>::bounds() const {
+  return cylinder_box(axis_point_, axis_dir_, radius_, s0_, s1_);
+}
 
-bool CylinderOutside::is_axisymmetric_about(const Vec3& axis_point, const Vec3& axis_dir) const {
+template <CylinderSide kSide>
+bool Cylinder<kSide>::is_axisymmetric_about(const Vec3& axis_point, const Vec3& axis_dir) const {
   return same_axis(axis_point_, axis_dir_, axis_point, axis_dir, radius_);
 }
+
+template class Cylinder<CylinderSide::kInside>;
+template class Cylinder<CylinderSide::kOutside>;
 
 // ---------------------------------------------------------------------------------------
 // Cone

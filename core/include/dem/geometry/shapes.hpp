@@ -72,14 +72,20 @@ class Disk {
   double inner_radius_ = 0;
 };
 
-// Inside of a barrel: the lateral surface of a cylinder about the line
-// axis_point + s * axis_dir, s in [s0, s1]. One-sided: particles live inside, distance =
-// radius - radial distance (negative outside the barrel, reported at any depth). No
-// contact for s outside [s0, s1] (close the ends with Disks if needed).
-class CylinderInside {
+// The lateral surface of a cylinder about the line axis_point + s * axis_dir, s in
+// [s0, s1], one-sided. The ends are open: a point with s outside [s0, s1] has no contact
+// (close them with Disks if needed; open ends keep a cylinder plus a cap Disk from
+// reporting the same rim twice).
+//  - kInside, the inside of a barrel: particles live inside, distance = radius − radial
+//    distance (negative outside the barrel, reported at any depth);
+//  - kOutside, the outside of a shaft: distance = radial distance − radius (negative
+//    inside the shaft).
+enum class CylinderSide { kInside, kOutside };
+
+template <CylinderSide kSide>
+class Cylinder {
  public:
-  static Result<CylinderInside> make(const Vec3& axis_point, const Vec3& axis_dir, double radius,
-                                     double s0, double s1);
+  static Result<Cylinder> make(const Vec3& axis_point, const Vec3& axis_dir, double radius, double s0, double s1);
   int query(const Vec3& p, double max_distance, SurfacePoint out[kMaxSurfacePoints]) const;
   Aabb bounds() const;
   bool is_axisymmetric_about(const Vec3& axis_point, const Vec3& axis_dir) const;
@@ -92,25 +98,8 @@ class CylinderInside {
   double s1_ = 0;
 };
 
-// Outside of a shaft: the lateral surface of a cylinder, distance = radial distance -
-// radius (negative inside the shaft). The ends are open: no end caps and no rim edge, so a
-// point with s outside [s0, s1] has no contact (add Disks for caps). Open ends keep a
-// shaft plus a cap Disk from reporting the same rim twice.
-class CylinderOutside {
- public:
-  static Result<CylinderOutside> make(const Vec3& axis_point, const Vec3& axis_dir, double radius,
-                                      double s0, double s1);
-  int query(const Vec3& p, double max_distance, SurfacePoint out[kMaxSurfacePoints]) const;
-  Aabb bounds() const;
-  bool is_axisymmetric_about(const Vec3& axis_point, const Vec3& axis_dir) const;
-
- private:
-  Vec3 axis_point_ = Vec3::Zero();
-  Vec3 axis_dir_ = Vec3::UnitX();
-  double radius_ = 0;
-  double s0_ = 0;
-  double s1_ = 0;
-};
+using CylinderInside = Cylinder<CylinderSide::kInside>;    // a barrel
+using CylinderOutside = Cylinder<CylinderSide::kOutside>;  // a shaft
 
 // Truncated conical shell (funnel) about axis_point + s * axis_dir between s0 < s1 with
 // radii radius0 at s0 and radius1 at s1. Two-sided thin shell; the closest point may lie on
