@@ -38,7 +38,8 @@ struct Options {
   int threads = 0;
   int seeds = 3;
   double paper_sim_time = 0.02;
-  std::vector<std::string> only, jobs, sets;
+  double quick_sim_time = 0;  // 0: the full quick job
+  std::vector<std::string> only, jobs, sets, presets = {"quick", "paper"};
 };
 
 std::map<std::string, double> scalars(const v1::JobResult& r) {
@@ -85,7 +86,7 @@ int speed(const Options& o) {
       {"repose", v1::REPOSE}, {"short_feeder", v1::SHORT_FEEDER}, {"long_feeder", v1::LONG_FEEDER}};
   for (const auto& [name, kind] : kinds) {
     if (!o.jobs.empty() && std::find(o.jobs.begin(), o.jobs.end(), name) == o.jobs.end()) continue;
-    for (const char* preset : {"quick", "paper"}) {
+    for (const std::string& preset : o.presets) {
       v1::JobSpec s = spec_of(kind, preset);
       auto resolved = jobs::resolve_spec(s);
       if (!resolved.ok()) return 1;
@@ -95,15 +96,16 @@ int speed(const Options& o) {
       const double full = feeder ? p.fill_time() + p.sim_time() : p.sim_time() + p.settle_time_max();
       std::vector<std::string> extra;
       bool shortened = false;
-      if (std::string(preset) == "paper") {
+      const double short_time = preset == "paper" ? o.paper_sim_time : o.quick_sim_time;
+      if (short_time > 0) {
         shortened = true;
         std::ostringstream v;
-        v << o.paper_sim_time;
+        v << short_time;
         extra.push_back("sim_time=" + v.str());
         if (!feeder) extra.push_back("settle_time_max=" + v.str());
       }
       auto r = run(s, o, extra);
-      if (r.ok()) speed_line(name, preset, *r, full, shortened);
+      if (r.ok()) speed_line(name, preset.c_str(), *r, full, shortened);
     }
   }
   return 0;
@@ -208,6 +210,8 @@ int main(int argc, char** argv) {
     c->add_option("--set", o.sets, "key=value applied to every run")->take_all();
   }
   sp->add_option("--paper-sim-time", o.paper_sim_time, "simulated s of a shortened paper-scale run");
+  sp->add_option("--quick-sim-time", o.quick_sim_time, "shorten the quick runs to this simulated s (0: full)");
+  sp->add_option("--presets", o.presets, "which presets")->delimiter(',')->check(CLI::IsMember({"quick", "paper", "test"}));
   sp->add_option("--jobs", o.jobs, "which jobs")->delimiter(',');
   ch->add_option("--seeds", o.seeds, "seeds for alpha_adhesion");
   ch->add_option("--only", o.only, "which checks")->delimiter(',');

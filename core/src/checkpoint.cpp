@@ -16,7 +16,7 @@ namespace dem {
 namespace {
 
 constexpr char kMagic[8] = {'D', 'E', 'M', 'C', 'K', 'P', 'T', '\0'};
-constexpr std::uint32_t kFormatVersion = 3;  // 3: inserters keep their skipped count
+constexpr std::uint32_t kFormatVersion = 4;  // 3: inserters keep their skipped count; 4: pair forces in partner-ordered slots
 
 class Writer {
  public:
@@ -80,8 +80,8 @@ Status System::save_checkpoint(const std::string& path) const {
     w.vec(x_at_build_);
     w.pod(grid_);
     w.vec(pairs_.offsets); w.vec(pairs_.partner); w.vec(pairs_.shear); w.vec(pairs_.roll);
-    w.vec(pairs_.bridge); w.vec(pairs_.active); w.vec(pairs_.force);
-    w.vec(pairs_.torque_j); w.vec(pairs_.rev_offsets); w.vec(pairs_.rev_entry);
+    w.vec(pairs_.bridge); w.vec(pairs_.active); w.vec(pairs_.gather_slot);
+    w.vec(pairs_.slot_force); w.vec(pairs_.slot_torque_neg); w.vec(pairs_.rev_offsets);
     w.vec(wall_angle_); w.vec(wall_angle_at_build_);
     for (std::size_t k = 0; k < walls_.size(); ++k) {
       w.vec(wall_candidates_[k]);
@@ -130,8 +130,8 @@ Status System::load_checkpoint(const std::string& path) {
   ok = ok && r.vec(p_.x) && r.vec(p_.v) && r.vec(p_.w) && r.vec(p_.f) && r.vec(p_.t) && r.vec(p_.radius) &&
        r.vec(p_.mass) && r.vec(p_.inv_mass) && r.vec(p_.inv_inertia) && r.vec(p_.id) && r.vec(x_at_build_);
   ok = ok && r.pod(grid_) && r.vec(pairs_.offsets) && r.vec(pairs_.partner) && r.vec(pairs_.shear) &&
-       r.vec(pairs_.roll) && r.vec(pairs_.bridge) && r.vec(pairs_.active) && r.vec(pairs_.force) &&
-       r.vec(pairs_.torque_j) && r.vec(pairs_.rev_offsets) && r.vec(pairs_.rev_entry);
+       r.vec(pairs_.roll) && r.vec(pairs_.bridge) && r.vec(pairs_.active) && r.vec(pairs_.gather_slot) &&
+       r.vec(pairs_.slot_force) && r.vec(pairs_.slot_torque_neg) && r.vec(pairs_.rev_offsets);
   ok = ok && r.vec(wall_angle_) && r.vec(wall_angle_at_build_);
   for (std::size_t k = 0; ok && k < walls_.size(); ++k)
     ok = r.vec(wall_candidates_[k]) && r.vec(wall_load_parts_[k]) && r.pod(wall_loads_[k]);

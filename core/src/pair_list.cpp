@@ -150,17 +150,17 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
   roll.swap(new_roll);
   bridge.swap(new_bridge);
   active.assign(m, 0);
-  force.assign(m, Vec3::Zero());
-  torque_j.assign(m, Vec3::Zero());
 
   // Transposed list (serial: its order must not depend on threads, and it is O(m)).
   rev_offsets.assign(n + 1, 0);
   for (std::size_t k = 0; k < m; ++k) ++rev_offsets[partner[k] + 1];
   std::partial_sum(rev_offsets.begin(), rev_offsets.end(), rev_offsets.begin());
-  rev_entry.resize(m);
+  gather_slot.resize(m);
   std::vector<std::uint32_t> fill(rev_offsets.begin(), rev_offsets.end() - 1);
   for (std::size_t i = 0; i < n; ++i)
-    for (std::uint32_t k = offsets[i]; k < offsets[i + 1]; ++k) rev_entry[fill[partner[k]]++] = k;
+    for (std::uint32_t k = offsets[i]; k < offsets[i + 1]; ++k) gather_slot[k] = fill[partner[k]]++;
+  slot_force.assign(m, Vec3::Zero());
+  slot_torque_neg.assign(m, Vec3::Zero());
 }
 
 std::pair<std::size_t, std::size_t> PairList::row_range(int part, int parts) const {

@@ -308,6 +308,8 @@ void System::pair_forces() {
             L.roll[k].setZero();
             L.bridge[k] = 0;
             L.active[k] = 0;
+            L.slot_force[L.gather_slot[k]].setZero();
+            L.slot_torque_neg[L.gather_slot[k]].setZero();
           }
           continue;
         }
@@ -320,6 +322,8 @@ void System::pair_forces() {
             L.shear[k].setZero();
             L.roll[k].setZero();
             L.active[k] = 0;
+            L.slot_force[L.gather_slot[k]].setZero();
+            L.slot_torque_neg[L.gather_slot[k]].setZero();
           }
           continue;
         }
@@ -346,8 +350,9 @@ void System::pair_forces() {
             pp, g, dt, contact::ContactHistoryRef{L.shear[k], L.roll[k], L.bridge[k]});
         f_i += cf.force;
         t_i += cf.torque_i;
-        L.force[k] = cf.force;
-        L.torque_j[k] = cf.torque_j;
+        const std::uint32_t slot = L.gather_slot[k];
+        L.slot_force[slot] = cf.force;
+        L.slot_torque_neg[slot] = -cf.torque_j;
         L.active[k] = 1;
       }
       p_.f[i] = f_i;
@@ -359,6 +364,7 @@ void System::pair_forces() {
 
 // Every particle adds the rows naming it, in list order, to its own row's sum (so its
 // total is summed in an order fixed by the list, whatever the threads), then gravity.
+// The partner-ordered slots are read in sequence; inactive ones hold zeros.
 void System::gather_pair_forces() {
   const std::size_t n = p_.size();
   const PairList& L = pairs_;
@@ -368,10 +374,8 @@ void System::gather_pair_forces() {
     Vec3 f = p_.f[i];
     Vec3 t = p_.t[i];
     for (std::uint32_t r = L.rev_offsets[i]; r < L.rev_offsets[i + 1]; ++r) {
-      const std::uint32_t k = L.rev_entry[r];
-      if (!L.active[k]) continue;
-      f -= L.force[k];
-      t += L.torque_j[k];
+      f -= L.slot_force[r];
+      t -= L.slot_torque_neg[r];  // t − (−τ) is t + τ bit for bit
     }
     p_.f[i] = f + p_.mass[i] * g;
     p_.t[i] = t;

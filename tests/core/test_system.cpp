@@ -58,9 +58,16 @@ TEST(NeighbourSearch, EqualsBruteForceOnRandomPolydisperseConfigurations) {
     const auto expected = brute_force_pairs(p, reach + skin);
     EXPECT_EQ(list_pairs(p, L), expected) << "seed " << seed;
     EXPECT_EQ(L.pair_count(), expected.size()) << "no pair listed twice";
-    // Transposed list names each entry exactly once.
+    // The gather slots are a permutation of the entries, and each entry's slot lies in
+    // its partner's range of the transposed list.
     std::vector<int> seen(L.pair_count(), 0);
-    for (std::uint32_t k : L.rev_entry) ++seen[k];
+    for (std::size_t i = 0; i + 1 < L.offsets.size(); ++i)
+      for (std::uint32_t k = L.offsets[i]; k < L.offsets[i + 1]; ++k) {
+        const std::uint32_t slot = L.gather_slot[k], j = L.partner[k];
+        ++seen[slot];
+        EXPECT_GE(slot, L.rev_offsets[j]);
+        EXPECT_LT(slot, L.rev_offsets[j + 1]);
+      }
     EXPECT_TRUE(std::all_of(seen.begin(), seen.end(), [](int c) { return c == 1; }));
   }
 }

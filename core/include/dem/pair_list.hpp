@@ -3,8 +3,8 @@
 // contact history of every pair and the pair forces of the current step.
 //
 // Half list: each pair (i, j) appears once, in row i with i < j. Forces are computed per
-// pair into per-pair slots and then gathered per particle, over its own row and over the
-// rows that name it (the transposed list). Every particle's sum therefore runs in an order
+// pair; the row particle sums its own share in place, the partner's share goes to a slot
+// and is gathered per particle over the rows that name it (the transposed list). Every particle's sum therefore runs in an order
 // fixed by the list, whatever the number of threads: results are identical bit for bit
 // across thread counts, with no write races and no atomics.
 #include <cstdint>
@@ -64,13 +64,17 @@ class PairList {
   std::vector<Vec3> shear;
   std::vector<Vec3> roll;
   std::vector<std::uint8_t> bridge;
-  // Per-step results per entry; `active` = 0 means no force this step.
+  // Per-step state per entry; `active` = 0 means no force this step.
   std::vector<std::uint8_t> active;
-  std::vector<Vec3> force;     // on the row particle i (the partner j gets −force)
-  std::vector<Vec3> torque_j;  // on the partner j (the row particle's torque is summed in place)
-  // Transposed list: for particle j, the entries whose partner is j, in row order.
+  // The partner's share of each pair force, stored where the partner's gather reads it:
+  // slot gather_slot[k] of the partner-ordered arrays, which hold, for particle j, the
+  // entries naming j (in row order) at rev_offsets[j] .. rev_offsets[j+1]-1. The gather
+  // then streams through them. A slot is zero while its pair has no force, so the gather
+  // needs no test (and x − (+0) = x keeps every sum bit for bit).
+  std::vector<std::uint32_t> gather_slot;  // per entry
+  std::vector<Vec3> slot_force;            // force on the row particle i (j takes −it)
+  std::vector<Vec3> slot_torque_neg;       // minus the torque on the partner j
   std::vector<std::uint32_t> rev_offsets{0};
-  std::vector<std::uint32_t> rev_entry;
 };
 
 }  // namespace dem
