@@ -8,6 +8,8 @@
 #
 # --sim-time is the simulated time with the screw turning (LIGGGHTS first fills the hopper
 # for 2 x --fill-time with the screw at rest; that part is reported but not in the ratio).
+# demrun runs twice, with --sim-time and twice that; the difference is the cost of
+# --sim-time of turning alone (its set-up and fill are not in the ratio either).
 # The screw turns at rps x rpm_scale revolutions per second (default 0.8 x 4 = 3.2 rps).
 # Environment: DEMRUN (path of demrun; default: on PATH or under build/), DEMRUN_ARGS
 # (extra arguments for demrun), LIGGGHTS, MPIRUN, MPIRUN_FLAGS.
@@ -131,67 +133,51 @@ run_ours() {
     O_MISSING="demrun not found (DEMRUN=${DEMRUN:-unset}; not on PATH; no build/**/demrun and no demrun target built)"
     return
   fi
-  local out=$WORK/demrun.json err=$WORK/demrun.stderr
-  local -a cmd=("$demrun" short_feeder --set "particle_diameter=$DP" --set "rps=$RPS"
-                --set "rpm_scale=$RPM_SCALE" --set "sim_time=$SIM_TIME" --json)
-  # shellcheck disable=SC2206
-  [[ -n ${DEMRUN_ARGS:-} ]] && cmd+=($DEMRUN_ARGS)
-  echo "== project: OMP_NUM_THREADS=$THREADS ${cmd[*]}" >&2
-  local t0=$SECONDS
-  if ! OMP_NUM_THREADS=$THREADS "${cmd[@]}" >"$out" 2>"$err"; then
-    tail -5 "$err" >&2
-    O_MISSING="demrun failed (stderr: $err)"
-    return
-  fi
-  O_WALL=$((SECONDS - t0))
-  # JobResult as protobuf JSON: accept proto field names or lowerCamelCase, int64 as strings.
-  local parsed
-  if ! parsed=$(python3 - "$out" "$SIM_TIME" <<'PY'
+  # Two runs, with SIM_TIME and 2 x SIM_TIME of turning: their difference is the cost of
+  # SIM_TIME of turning alone, without the set-up and the fill (as for LIGGGHTS, whose
+  # fill phase is reported apart).
+  local long_time
+  long_time=$(awk -v t="$SIM_TIME" 'BEGIN { printf "%.6g", 2 * t }')
+  local -a parsed_runs=()
+  local t
+  for t in "$SIM_TIME" "$long_time"; do
+    local out=$WORK/demrun_$t.json err=$WORK/demrun_$t.stderr
+    local -a cmd=("$demrun" short_feeder --set "particle_diameter=$DP" --set "rps=$RPS"
+                  --set "rpm_scale=$RPM_SCALE" --set "sim_time=$t" --json)
+    # shellcheck disable=SC2206
+    [[ -n ${DEMRUN_ARGS:-} ]] && cmd+=($DEMRUN_ARGS)
+    echo "== project: OMP_NUM_THREADS=$THREADS ${cmd[*]}" >&2
+    if ! OMP_NUM_THREADS=$THREADS "${cmd[@]}" >"$out" 2>"$err"; then
+      tail -5 "$err" >&2
+      O_MISSING="demrun failed (stderr: $err)"
+      return
+    fi
+    # JobResult as protobuf JSON: proto field names or lowerCamelCase, int64 as strings.
+    local parsed
+    if ! parsed=$(python3 - "$out" <<'PY'
 import json, sys
-text = open(sys.argv[1]).read()
-sim_time = float(sys.argv[2])
-doc = None
-try:
-    doc = json.loads(text)
-except ValueError:
-    start = text.find('{')          # tolerate lines printed before the JSON object
-    doc = json.loads(text[start:]) if start >= 0 else None
-if not isinstance(doc, dict):
-    sys.exit('no JSON object in demrun output')
-
-def find(obj, names):
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            if k in names and not isinstance(v, (dict, list)):
-                return float(v)
-        for v in obj.values():
-            r = find(v, names)
-            if r is not None:
-                return r
-    elif isinstance(obj, list):
-        for v in obj:
-            r = find(v, names)
-            if r is not None:
-                return r
-    return None
-
-wall = find(doc, {'wall_seconds', 'wallSeconds'})
-psteps = find(doc, {'particle_steps', 'particleSteps'})
-if not wall or wall <= 0:
-    sys.exit('no provenance wall_seconds in demrun JSON')
-npart = find(doc, {'mean_particles', 'meanParticles', 'n_particles', 'nParticles',
-                   'particle_count', 'particleCount', 'particles'})
-dt = find(doc, {'dt', 'time_step', 'timeStep', 'timestep'})
-if npart is None and psteps and dt:
-    npart = psteps * dt / sim_time
-pss = psteps / wall if psteps else float('nan')
-print('%.1f %s %.4e %.1f' % (wall / sim_time, '%.0f' % npart if npart else 'n/a', pss, wall))
+doc = json.loads(open(sys.argv[1]).read())
+prov = doc.get('provenance', {})
+def get(*names):
+    for n in names:
+        if n in prov:
+            return float(prov[n])
+    sys.exit('provenance lacks ' + names[0])
+print('%.6f %.6e %.6e' % (get('wall_seconds', 'wallSeconds'), get('particle_steps', 'particleSteps'), get('dt')))
 PY
-  ); then
-    O_MISSING="could not read wall_seconds/particle_steps from $out"
-    return
-  fi
-  read -r O_COST O_NP O_PSS O_WALL <<< "$parsed"
+    ); then
+      O_MISSING="could not read wall_seconds/particle_steps/dt from $out"
+      return
+    fi
+    parsed_runs+=("$parsed")
+  done
+  read -r O_COST O_NP O_PSS O_WALL < <(awk -v a="${parsed_runs[0]}" -v b="${parsed_runs[1]}" -v t="$SIM_TIME" '
+    BEGIN {
+      split(a, r1, " "); split(b, r2, " ")
+      w = r2[1] - r1[1]; ps = r2[2] - r1[2]; dt = r2[3]
+      if (w <= 0) { print "n/a n/a n/a n/a"; exit }
+      printf "%.1f %.0f %.4e %.1f\n", w / t, ps * dt / t, ps / w, w
+    }')
 }
 
 # ------------------------------------------------------------------ main
@@ -211,6 +197,7 @@ RESULTS="$WORK/results_$(date -u +%Y%m%dT%H%M%SZ).txt"
   echo "cost ratio ours/LIGGGHTS (wall s per sim s; target <= 0.25): $(ratio "$O_COST" "$L_COST")"
   echo "speed ratio ours/LIGGGHTS (particle-steps/s): $(ratio "$O_PSS" "$L_PSS")"
   [[ $RUN_LIGGGHTS == 1 ]] && echo "# LIGGGHTS: particles = mean while the screw turned ($L_NP_END at the end); fill phase (screw at rest) cost $L_FILL_COST wall s/sim s"
+  [[ -z $O_MISSING ]] && echo "# ours: the turning phase alone, from two runs of $SIM_TIME s and twice that (their difference); dt as the job chooses it (0.05 of the contact time) unless DEMRUN_ARGS sets dt_fraction; LIGGGHTS dt = $DT s"
   [[ -z $O_MISSING ]] || echo "# ours: NOT RUN - $O_MISSING"
 } | tee "$RESULTS"
 echo "(logs and this table: $WORK)" >&2
