@@ -11,7 +11,7 @@ void add_server_flags(CLI::App& app, ServerConfig& c) {
   app.add_option("--db", c.db_path, "SQLite database file (created when missing)")->capture_default_str();
   app.add_option("--listen", c.listen, "address to listen on, host:port")->capture_default_str();
   app.add_option("--workers", c.workers, "jobs run at once")->check(CLI::Range(1, 256))->capture_default_str();
-  app.add_option("--threads-per-job", c.threads_per_job, "OpenMP threads per job (0 = default)")
+  app.add_option("--threads-per-job", c.threads_per_job, "OpenMP threads per job (0 = the cores shared among the workers)")
       ->check(CLI::Range(0, 1024))
       ->capture_default_str();
   app.add_option("--max-queued", c.max_queued, "queued jobs before RESOURCE_EXHAUSTED")

@@ -8,9 +8,11 @@
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <ctime>
+#include <thread>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -128,7 +130,19 @@ Expected<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config
   if (!store.ok()) return store.error();
   impl->store = std::move(*store);
 
-  PoolConfig pc{impl->config.workers, impl->config.threads_per_job, impl->config.checkpoint_dir,
+  // OpenMP threads spin while they wait at a barrier, so more threads than cores slows
+  // every running job by orders of magnitude. By default the workers share the cores.
+  int threads_per_job = impl->config.threads_per_job;
+  if (impl->config.executor == "local") {
+    const int cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+    if (threads_per_job == 0) threads_per_job = std::max(1, cores / impl->config.workers);
+    if (impl->config.workers * threads_per_job > cores) {
+      log_line("warning: " + std::to_string(impl->config.workers) + " workers x " + std::to_string(threads_per_job) +
+               " threads per job exceed the " + std::to_string(cores) +
+               " cores: jobs running at once will slow each other down badly");
+    }
+  }
+  PoolConfig pc{impl->config.workers, threads_per_job, impl->config.checkpoint_dir,
                 impl->config.checkpoint_interval_s, impl->config.progress_interval_s};
   impl->pool = std::make_unique<WorkerPool>(*impl->store, *impl->executor, impl->hub, pc);
 

@@ -19,7 +19,7 @@ struct ServerConfig {
   std::string db_path = "demd.db";
   std::string listen = "127.0.0.1:50051";
   int workers = 1;
-  int threads_per_job = 0;            // 0 = the OpenMP default
+  int threads_per_job = 0;            // 0 = the cores shared among the workers (local executor)
   int64_t max_queued = 10000;         // RESOURCE_EXHAUSTED beyond this many queued jobs
   int max_sweep_jobs = 1000;          // INVALID_ARGUMENT for larger sweeps
   int64_t max_particles = 2000000;    // INVALID_ARGUMENT when a resolved spec asks for more
