@@ -282,6 +282,15 @@ void System::pair_forces() {
   const double u_r_eff = 0.5 * uniform_radius_;
   const double u_gamma = contact::normal_damping(pp.normal, 0.5 * uniform_mass_);
   const double u_i_roll = 0.5 * kSphereAboutContact * uniform_mass_ * uniform_radius_ * uniform_radius_;
+  // A contact that ended drops its history, and its slot goes back to zero (the gather
+  // adds every slot).
+  auto end_contact = [&L](std::uint32_t k) {
+    L.shear[k].setZero();
+    L.roll[k].setZero();
+    L.active[k] = 0;
+    L.slot_force[L.gather_slot[k]].setZero();
+    L.slot_torque_neg[L.gather_slot[k]].setZero();
+  };
   // Each thread takes one contiguous run of rows holding an equal share of the list
   // entries: its particles, their pairs and (mostly) their partners stay in its own
   // cache, and the integration loops (schedule static) touch the same particles. (A
@@ -294,7 +303,7 @@ void System::pair_forces() {
       const Vec3 xi = p_.x[i];
       const double ri = p_.radius[i];
       // The row particle's own sum is kept in registers; the partner's share goes to the
-      // pair's slot and is gathered below.
+      // pair's slot and is gathered by gather_pair_forces().
       Vec3 f_i = Vec3::Zero(), t_i = Vec3::Zero();
       for (std::uint32_t k = L.offsets[i]; k < L.offsets[i + 1]; ++k) {
         const std::uint32_t j = L.partner[k];
@@ -303,13 +312,9 @@ void System::pair_forces() {
         const double range = rsum + reach;
         const double r2 = d.squaredNorm();
         if (r2 >= range * range) {
-          if (L.active[k] || L.bridge[k]) {  // contact (or bridge) ended: drop its history
-            L.shear[k].setZero();
-            L.roll[k].setZero();
+          if (L.active[k] || L.bridge[k]) {  // contact (or bridge) ended
+            end_contact(k);
             L.bridge[k] = 0;
-            L.active[k] = 0;
-            L.slot_force[L.gather_slot[k]].setZero();
-            L.slot_torque_neg[L.gather_slot[k]].setZero();
           }
           continue;
         }
@@ -318,13 +323,7 @@ void System::pair_forces() {
         g.normal = d * (1.0 / dist);
         g.overlap = rsum - dist;
         if (g.overlap <= 0 && !(kBridge && L.bridge[k])) {
-          if (L.active[k]) {
-            L.shear[k].setZero();
-            L.roll[k].setZero();
-            L.active[k] = 0;
-            L.slot_force[L.gather_slot[k]].setZero();
-            L.slot_torque_neg[L.gather_slot[k]].setZero();
-          }
+          if (L.active[k]) end_contact(k);
           continue;
         }
         const double rj = p_.radius[j];

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <string>
 
 namespace dem::server {
 namespace {
@@ -72,8 +73,14 @@ Expected<OriginLineFit> fit_through_origin(const std::vector<double>& x, const s
   // service adds the t test's p-value, which its API states.
   auto origin = analysis::fit_line_through_origin(x, y);
   if (!origin.ok()) {
-    return ServiceError{ServiceError::Code::kFailedPrecondition, "params.rps",
-                        "every speed is zero; alpha needs at least one non-zero rps"};
+    // The core names its inputs x and y; say which of the service's fields was at fault.
+    if (std::all_of(x.begin(), x.end(), [](double v) { return v == 0; })) {
+      return ServiceError{ServiceError::Code::kFailedPrecondition, "params.rps",
+                          "every speed is zero; alpha needs at least one non-zero rps"};
+    }
+    const bool rates = origin.error().field == "y";
+    return ServiceError{ServiceError::Code::kFailedPrecondition, rates ? "feed_rate_g_s" : "params.rps",
+                        std::string(rates ? "feed rates: " : "speeds: ") + origin.error().message};
   }
   OriginLineFit fit;
   fit.points = origin->n;

@@ -51,6 +51,10 @@ TEST(AlphaFit, TooFewPoints) {
   EXPECT_TRUE(std::isnan(one->intercept_p_value));
   EXPECT_FALSE(fit_through_origin({}, {}, 0.05).ok());
   EXPECT_FALSE(fit_through_origin({0, 0}, {1, 2}, 0.05).ok());
+  // A non-finite feed rate is refused naming the feed rates, not the speeds.
+  auto bad = fit_through_origin({0.4, 0.8}, {1.0, std::nan("")}, 0.05);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.error().field, "feed_rate_g_s");
 }
 
 // Two-sided critical values from any table of Student's t (e.g. Abramowitz & Stegun

@@ -4,9 +4,10 @@
 //
 // Half list: each pair (i, j) appears once, in row i with i < j. Forces are computed per
 // pair; the row particle sums its own share in place, the partner's share goes to a slot
-// and is gathered per particle over the rows that name it (the transposed list). Every particle's sum therefore runs in an order
-// fixed by the list, whatever the number of threads: results are identical bit for bit
-// across thread counts, with no write races and no atomics.
+// and is gathered per particle over the rows that name it (the transposed list). Every
+// particle's sum therefore runs in an order fixed by the list, whatever the number of
+// threads: results are identical bit for bit across thread counts, with no write races
+// and no atomics.
 #include <cstdint>
 #include <utility>
 #include <vector>
