@@ -16,7 +16,9 @@ namespace dem {
 namespace {
 
 constexpr char kMagic[8] = {'D', 'E', 'M', 'C', 'K', 'P', 'T', '\0'};
-constexpr std::uint32_t kFormatVersion = 4;  // 3: inserters keep their skipped count; 4: pair forces in partner-ordered slots
+// 3: inserters keep their skipped count; 4: pair forces in partner-ordered slots;
+// 5: wall lists carried over pair rebuilds (their margin, travel bound, clearances)
+constexpr std::uint32_t kFormatVersion = 5;
 
 class Writer {
  public:
@@ -83,8 +85,12 @@ Status System::save_checkpoint(const std::string& path) const {
     w.vec(pairs_.bridge); w.vec(pairs_.active); w.vec(pairs_.gather_slot);
     w.vec(pairs_.slot_force); w.vec(pairs_.slot_torque_neg); w.vec(pairs_.rev_offsets);
     w.vec(wall_angle_); w.vec(wall_angle_at_build_);
+    w.vec(wall_list_margin_); w.vec(wall_list_drift_);
+    w.pod<std::uint8_t>(wall_lists_stale_);
     for (std::size_t k = 0; k < walls_.size(); ++k) {
-      w.vec(wall_candidates_[k]);
+      w.vec(wall_lists_[k].particle);
+      w.vec(wall_lists_[k].clearance);
+      w.vec(wall_lists_[k].x_build);
       w.vec(wall_load_parts_[k]);
       w.pod(wall_loads_[k]);
     }
@@ -132,9 +138,16 @@ Status System::load_checkpoint(const std::string& path) {
   ok = ok && r.pod(grid_) && r.vec(pairs_.offsets) && r.vec(pairs_.partner) && r.vec(pairs_.shear) &&
        r.vec(pairs_.roll) && r.vec(pairs_.bridge) && r.vec(pairs_.active) && r.vec(pairs_.gather_slot) &&
        r.vec(pairs_.slot_force) && r.vec(pairs_.slot_torque_neg) && r.vec(pairs_.rev_offsets);
-  ok = ok && r.vec(wall_angle_) && r.vec(wall_angle_at_build_);
+  std::uint8_t wall_lists_stale = 1;
+  ok = ok && r.vec(wall_angle_) && r.vec(wall_angle_at_build_) && r.vec(wall_list_margin_) &&
+       r.vec(wall_list_drift_) && r.pod(wall_lists_stale);
+  ok = ok && wall_angle_.size() == walls_.size() && wall_list_margin_.size() == walls_.size() &&
+       wall_list_drift_.size() == walls_.size();
   for (std::size_t k = 0; ok && k < walls_.size(); ++k)
-    ok = r.vec(wall_candidates_[k]) && r.vec(wall_load_parts_[k]) && r.pod(wall_loads_[k]);
+    ok = r.vec(wall_lists_[k].particle) && r.vec(wall_lists_[k].clearance) && r.vec(wall_lists_[k].x_build) &&
+         wall_lists_[k].clearance.size() == wall_lists_[k].particle.size() &&
+         wall_lists_[k].x_build.size() == wall_lists_[k].particle.size() && r.vec(wall_load_parts_[k]) &&
+         r.pod(wall_loads_[k]);
   ok = ok && r.vec(wall_slots_);
   for (Inserter& ins : inserters_) {
     std::array<std::uint64_t, 4> st{};
@@ -152,6 +165,7 @@ Status System::load_checkpoint(const std::string& path) {
   uniform_ = uniform;
   lists_valid_ = lists_valid;
   forces_valid_ = forces_valid;
+  wall_lists_stale_ = wall_lists_stale != 0;
   return Status::Ok();
 }
 

@@ -78,6 +78,12 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
   std::partial_sum(cell_start.begin(), cell_start.end(), cell_start.begin());
 
   const double extra = reach + skin;
+  // Row i holds the partners j > i. With the particles stored in cell order (as System
+  // keeps them), j > i means j sits in i's own cell after i, or in one of the 13
+  // neighbour cells with a larger index (those after i's in the z, y, x visiting order):
+  // the other 13 are never visited. In any other order all 27 are searched. Within a row
+  // the partners appear in visiting order, which depends only on the positions.
+  const bool cell_sorted = std::is_sorted(cell_of.begin(), cell_of.end());
   auto visit_row = [&](std::size_t i, auto&& emit) {
     const Vec3 xi = p.x[i];
     const double ri = p.radius[i];
@@ -85,18 +91,20 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
     const std::int32_t cx = std::int32_t(c % grid.nx);
     const std::int32_t cy = std::int32_t((c / grid.nx) % grid.ny);
     const std::int32_t cz = std::int32_t(c / (std::int64_t(grid.nx) * grid.ny));
-    for (std::int32_t dz = -1; dz <= 1; ++dz) {
+    for (std::int32_t dz = cell_sorted ? 0 : -1; dz <= 1; ++dz) {
       const std::int32_t z = cz + dz;
       if (z < 0 || z >= grid.nz) continue;
-      for (std::int32_t dy = -1; dy <= 1; ++dy) {
+      for (std::int32_t dy = (cell_sorted && dz == 0) ? 0 : -1; dy <= 1; ++dy) {
         const std::int32_t y = cy + dy;
         if (y < 0 || y >= grid.ny) continue;
-        for (std::int32_t dx = -1; dx <= 1; ++dx) {
+        for (std::int32_t dx = (cell_sorted && dz == 0 && dy == 0) ? 0 : -1; dx <= 1; ++dx) {
           const std::int32_t x = cx + dx;
           if (x < 0 || x >= grid.nx) continue;
           const std::int64_t cc = (std::int64_t(z) * grid.ny + y) * grid.nx + x;
-          for (std::uint32_t j = cell_start[std::size_t(cc)]; j < cell_start[std::size_t(cc) + 1]; ++j) {
-            if (j <= i) continue;
+          std::uint32_t j = cell_start[std::size_t(cc)];
+          if (cell_sorted && cc == c) j = std::uint32_t(i + 1);
+          for (; j < cell_start[std::size_t(cc) + 1]; ++j) {
+            if (!cell_sorted && j <= i) continue;
             const double cut = ri + p.radius[j] + extra;
             if ((p.x[j] - xi).squaredNorm() < cut * cut) emit(j);
           }
@@ -105,24 +113,31 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
     }
   };
 
-  // Pass 1: counts per row.
+  // One search pass: blocks of rows are taken dynamically by the threads, each block
+  // filling its own buffer; the buffers are then joined in row order.
   std::vector<std::uint32_t> new_offsets(n + 1, 0);
-#pragma omp parallel for num_threads(threads) schedule(dynamic, 512)
-  for (std::size_t i = 0; i < n; ++i) {
-    std::uint32_t count = 0;
-    visit_row(i, [&](std::uint32_t) { ++count; });
-    new_offsets[i + 1] = count;
+  constexpr std::size_t kRowsPerBlock = 1024;
+  const std::size_t blocks = (n + kRowsPerBlock - 1) / kRowsPerBlock;
+  if (block_partners_.size() < blocks) block_partners_.resize(blocks);
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 1)
+  for (std::size_t b = 0; b < blocks; ++b) {
+    std::vector<std::uint32_t>& buf = block_partners_[b];
+    buf.clear();
+    const std::size_t end = std::min(n, (b + 1) * kRowsPerBlock);
+    for (std::size_t i = b * kRowsPerBlock; i < end; ++i) {
+      visit_row(i, [&](std::uint32_t j) { buf.push_back(j); });
+      new_offsets[i + 1] = std::uint32_t(buf.size());  // within the block, made global below
+    }
   }
-  std::partial_sum(new_offsets.begin(), new_offsets.end(), new_offsets.begin());
-  const std::size_t m = new_offsets[n];
-
-  // Pass 2: fill rows; within a row, neighbours appear in cell-visit order, which
-  // depends only on positions (deterministic).
+  std::vector<std::uint32_t> block_base(blocks + 1, 0);
+  for (std::size_t b = 0; b < blocks; ++b) block_base[b + 1] = block_base[b] + std::uint32_t(block_partners_[b].size());
+  const std::size_t m = block_base[blocks];
   std::vector<std::uint32_t> new_partner(m);
-#pragma omp parallel for num_threads(threads) schedule(dynamic, 512)
-  for (std::size_t i = 0; i < n; ++i) {
-    std::uint32_t k = new_offsets[i];
-    visit_row(i, [&](std::uint32_t j) { new_partner[k++] = j; });
+#pragma omp parallel for num_threads(threads) schedule(static)
+  for (std::size_t b = 0; b < blocks; ++b) {
+    const std::size_t end = std::min(n, (b + 1) * kRowsPerBlock);
+    for (std::size_t i = b * kRowsPerBlock; i < end; ++i) new_offsets[i + 1] += block_base[b];
+    std::copy(block_partners_[b].begin(), block_partners_[b].end(), new_partner.begin() + block_base[b]);
   }
 
   // Carry contact history over from the previous list.

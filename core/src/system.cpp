@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <sstream>
 
 #include "dem/contact/kernels.hpp"
@@ -102,7 +103,9 @@ Result<int> System::add_wall(Wall wall) {
   wall_angle_.push_back(0);
   wall_angle_at_build_.push_back(0);
   wall_bound_radius_.push_back(bound);
-  wall_candidates_.emplace_back();
+  wall_list_margin_.push_back(-1);
+  wall_list_drift_.push_back(0);
+  wall_lists_.emplace_back();
   wall_loads_.emplace_back();
   wall_load_parts_.emplace_back();
   lists_valid_ = false;
@@ -208,9 +211,17 @@ void System::rebuild_lists() {
 
   // Compact away removed particles and store the rest in cell order (memory locality).
   const std::vector<std::uint32_t> order = PairList::cell_order(p_, grid_);
+  // How far the particles kept have moved since the last build (exact). The wall lists,
+  // whose margin is wider than the skin, are carried over while this travel summed over
+  // the builds since theirs stays below their margin.
+  const std::size_t n_old_build = std::min(n_at_build_, x_at_build_.size());
+  double drift2 = 0;
+  for (const std::uint32_t old : order)
+    if (old < n_old_build) drift2 = std::max(drift2, (p_.x[old] - x_at_build_[old]).squaredNorm());
   std::vector<std::int32_t> new_to_old(order.size());
   for (std::size_t a = 0; a < order.size(); ++a)
     new_to_old[a] = order[a] < n_at_build_ ? std::int32_t(order[a]) : kNewParticle;
+  const std::size_t n_before = p_.size();
   p_.apply_permutation(order);
   {
     std::vector<WallContactSlot> slots(order.size() * kWallSlots);
@@ -228,44 +239,117 @@ void System::rebuild_lists() {
   pairs_.build(p_, grid_, reach, cfg_.skin, new_to_old, threads());
   x_at_build_ = p_.x;
   n_at_build_ = p_.size();
-  for (std::size_t w = 0; w < walls_.size(); ++w) rebuild_wall_list(w);
+  const double drift = std::sqrt(drift2);
+  for (std::size_t w = 0; w < walls_.size(); ++w) {
+    wall_list_drift_[w] += drift;
+    if (!cfg_.carry_wall_lists || wall_lists_stale_ || wall_list_expired(w)) {
+      rebuild_wall_list(w, 0.0);
+    } else {
+      carry_wall_list(w, order, n_old_build, n_before);
+    }
+  }
+  wall_lists_stale_ = false;
   lists_valid_ = true;
   ++stats_.rebuilds;
+}
+
+bool System::wall_list_expired(std::size_t w) const {
+  // Until the next pair rebuild a particle moves at most half the skin from where it is.
+  return wall_list_margin_[w] < 0 ||
+         wall_list_drift_[w] + 0.5 * cfg_.skin + wall_surface_travel_bound(w) >= wall_list_margin_[w];
 }
 
 double System::wall_surface_travel_bound(std::size_t w) const {
   return std::abs(wall_angle_[w] - wall_angle_at_build_[w]) * wall_bound_radius_[w];
 }
 
-void System::rebuild_wall_list(std::size_t w) {
+namespace {
+
+constexpr double kFar = std::numeric_limits<double>::infinity();
+
+// For the particle at x (body frame of a wall turned back by rot_t about c): how far
+// it may still close in on the wall's surface before it touches, i.e. the distance to
+// the nearest surface point less the contact range; kFar when no surface point lies
+// within `range` (not a candidate).
+template <class Shape>
+double wall_clearance(const Shape& shape, const geom::Aabb& box, const Mat3& rot_t, const Vec3& c, const Vec3& x,
+                      double contact_range, double range) {
+  const Vec3 q = c + rot_t * (x - c);
+  if ((q.array() < box.lo.array() - range).any() || (q.array() > box.hi.array() + range).any()) return kFar;
+  geom::SurfacePoint pts[geom::kMaxSurfacePoints];
+  const int count = shape.query(q, range, pts);
+  if (count == 0) return kFar;
+  double nearest = pts[0].distance;
+  for (int s = 1; s < count; ++s) nearest = std::min(nearest, pts[s].distance);
+  return nearest - contact_range;
+}
+
+}  // namespace
+
+void System::rebuild_wall_list(std::size_t w, double drift) {
   const Wall& wall = walls_[w];
   const double margin = cfg_.skin + (cfg_.wall_margin > 0 ? cfg_.wall_margin : max_radius_);
   const double reach = cfg_.pw.reach();
   const Mat3 rot_t = Eigen::AngleAxisd(wall_angle_[w], wall.motion.axis_dir).toRotationMatrix().transpose();
   const Vec3 c = wall.motion.axis_point;
   const std::size_t n = p_.size();
-  flags_.assign(n, 0);
+  clearance_scratch_.assign(n, kFar);
   std::visit(
       [&](const auto& shape) {
         const geom::Aabb box = shape.bounds();
 #pragma omp parallel for num_threads(threads()) schedule(static)
         for (std::size_t i = 0; i < n; ++i) {
           if (p_.inv_mass[i] == 0) continue;
-          const Vec3 q = c + rot_t * (p_.x[i] - c);
-          const double range = p_.radius[i] + reach + margin;
-          if ((q.array() < box.lo.array() - range).any() || (q.array() > box.hi.array() + range).any()) continue;
-          geom::SurfacePoint pts[geom::kMaxSurfacePoints];
-          if (shape.query(q, range, pts) > 0) flags_[i] = 1;
+          const double contact_range = p_.radius[i] + reach;
+          clearance_scratch_[i] = wall_clearance(shape, box, rot_t, c, p_.x[i], contact_range, contact_range + margin);
         }
       },
       wall.shape);
-  std::vector<std::uint32_t>& cand = wall_candidates_[w];
-  cand.clear();
+  WallList& list = wall_lists_[w];
+  list.clear();
   for (std::size_t i = 0; i < n; ++i)
-    if (flags_[i]) cand.push_back(std::uint32_t(i));
-  wall_load_parts_[w].assign(cand.size(), WallLoad{});
+    if (clearance_scratch_[i] != kFar) list.push_back(std::uint32_t(i), clearance_scratch_[i], p_.x[i]);
+  wall_load_parts_[w].assign(list.size(), WallLoad{});
   wall_angle_at_build_[w] = wall_angle_[w];
+  wall_list_margin_[w] = margin;
+  wall_list_drift_[w] = drift;
   ++stats_.wall_list_rebuilds;
+}
+
+// Carries wall w's candidates over a pair rebuild that stored the particles in `order`
+// (new index a holds old index order[a]): the old candidates keep their place in the
+// list, and particles inserted since the last build (old index >= n_old_build) are
+// measured against the surface as it stood when the list was built, which the travel
+// bound of wall_list_expired() counts from.
+void System::carry_wall_list(std::size_t w, const std::vector<std::uint32_t>& order, std::size_t n_old_build,
+                             std::size_t n_before) {
+  const Wall& wall = walls_[w];
+  const double margin = wall_list_margin_[w];
+  const double reach = cfg_.pw.reach();
+  const Mat3 rot_t = Eigen::AngleAxisd(wall_angle_at_build_[w], wall.motion.axis_dir).toRotationMatrix().transpose();
+  const Vec3 c = wall.motion.axis_point;
+  const WallList old_list = std::move(wall_lists_[w]);
+  carry_slot_scratch_.assign(n_before, -1);
+  for (std::size_t k = 0; k < old_list.size(); ++k) carry_slot_scratch_[old_list.particle[k]] = std::int32_t(k);
+  WallList& list = wall_lists_[w];
+  list.clear();
+  std::visit(
+      [&](const auto& shape) {
+        const geom::Aabb box = shape.bounds();
+        for (std::size_t a = 0; a < order.size(); ++a) {
+          const std::uint32_t old = order[a];
+          if (old < n_old_build) {
+            const std::int32_t k = carry_slot_scratch_[old];
+            if (k >= 0) list.push_back(std::uint32_t(a), old_list.clearance[std::size_t(k)], old_list.x_build[std::size_t(k)]);
+          } else {
+            const double contact_range = p_.radius[a] + reach;
+            const double cl = wall_clearance(shape, box, rot_t, c, p_.x[a], contact_range, contact_range + margin);
+            if (cl != kFar) list.push_back(std::uint32_t(a), cl, p_.x[a]);
+          }
+        }
+      },
+      wall.shape);
+  wall_load_parts_[w].assign(list.size(), WallLoad{});
 }
 
 // ---------------------------------------------------------------- forces
@@ -393,8 +477,12 @@ void System::wall_forces_for(std::size_t w, const Shape& shape) {
   const Vec3 omega = wall.motion.angular_velocity * wall.motion.axis_dir;
   // A wall that never turned is in its body frame: skip the transforms.
   const bool moving = wall.motion.moving() || wall_angle_[w] != 0;
-  const std::vector<std::uint32_t>& cand = wall_candidates_[w];
+  const WallList& list = wall_lists_[w];
+  const std::vector<std::uint32_t>& cand = list.particle;
   std::vector<WallLoad>& parts = wall_load_parts_[w];
+  // A candidate that cannot have closed its clearance since the list was built (its own
+  // travel plus the surface's) is not in contact: skip its surface query.
+  const double surface_travel = wall_surface_travel_bound(w);
   const std::int64_t step = stats_.steps;
   const std::int64_t key_base = std::int64_t(w) << 24;
   std::int64_t overflow = 0;
@@ -402,7 +490,8 @@ void System::wall_forces_for(std::size_t w, const Shape& shape) {
   for (std::size_t k = 0; k < cand.size(); ++k) {
     const std::size_t i = cand[k];
     WallLoad load;
-    if (p_.inv_mass[i] == 0) {
+    const double room = list.clearance[k] - surface_travel;
+    if (p_.inv_mass[i] == 0 || (room > 0 && (p_.x[i] - list.x_build[k]).squaredNorm() < room * room)) {
       parts[k] = load;
       continue;
     }
@@ -680,9 +769,10 @@ Status System::step() {
   if (inserted || max_disp2 > half_skin * half_skin) {
     rebuild_lists();
   } else {
-    const double margin = cfg_.wall_margin > 0 ? cfg_.wall_margin : max_radius_;
+    // Built between pair rebuilds, a list starts with the travel back to where the
+    // particles stood at the last pair rebuild (up to half the skin) already counted.
     for (std::size_t w = 0; w < walls_.size(); ++w)
-      if (walls_[w].motion.moving() && wall_surface_travel_bound(w) > margin) rebuild_wall_list(w);
+      if (wall_list_expired(w)) rebuild_wall_list(w, 0.5 * cfg_.skin);
   }
 
   // 4. forces
@@ -767,7 +857,7 @@ double System::elastic_energy() const {
     const Wall& wall = walls_[w];
     const Mat3 rot_t = Eigen::AngleAxisd(wall_angle_[w], wall.motion.axis_dir).toRotationMatrix().transpose();
     const Vec3 c = wall.motion.axis_point;
-    for (std::uint32_t i : wall_candidates_[w]) {
+    for (std::uint32_t i : wall_lists_[w].particle) {
       if (p_.inv_mass[i] == 0) continue;
       const Vec3 q = c + rot_t * (p_.x[i] - c);
       geom::SurfacePoint pts[geom::kMaxSurfacePoints];

@@ -501,6 +501,54 @@ TEST(MovingWalls, TurningScrewFlightConveysAlongItsAxis) {
   EXPECT_LT(torque, 0.0);
 }
 
+// Wall candidate lists carried over pair rebuilds (renumbered, only new particles tested)
+// must hold every wall contact: the trajectory is then the one of lists rebuilt from
+// scratch at every pair rebuild, bit for bit. A fast screw (its surface travel forces
+// rebuilds between pair rebuilds too) conveys a charge while particles keep arriving.
+// The flight runs on past the end plate so that no particle meets its cut end.
+TEST(MovingWalls, CarriedWallListsGiveTheTrajectoryOfListsRebuiltEachTime) {
+  auto run = [](bool carry, SystemStats* stats) {
+    SystemConfig c = test::base_config(5e-6);
+    c.gravity = Vec3(0, 0, -9.81);
+    c.domain_lo = Vec3(-0.02, -0.03, -0.03);
+    c.domain_hi = Vec3(0.35, 0.03, 0.03);
+    c.carry_wall_lists = carry;
+    auto sys = test::make(c);
+    const WallMotion turn{Vec3::Zero(), Vec3::UnitX(), 2 * kPi * 20};
+    auto barrel = geom::CylinderInside::make(Vec3::Zero(), Vec3::UnitX(), 0.0225, -0.02, 0.35);
+    auto shaft = geom::CylinderOutside::make(Vec3::Zero(), Vec3::UnitX(), 0.009, -0.02, 0.35);
+    auto flight = geom::ScrewFlight::make(-0.015, 0.34, 0.009, 0.0175, 0.03, 0.002, -1);
+    auto end = geom::Plane::make(Vec3(-0.005, 0, 0), Vec3::UnitX());
+    EXPECT_TRUE(barrel.ok() && shaft.ok() && flight.ok() && end.ok());
+    EXPECT_TRUE(sys->add_wall(Wall{"barrel", *barrel, {}}).ok());
+    EXPECT_TRUE(sys->add_wall(Wall{"shaft", *shaft, turn}).ok());
+    EXPECT_TRUE(sys->add_wall(Wall{"flight", *flight, turn}).ok());
+    EXPECT_TRUE(sys->add_wall(Wall{"end", *end, {}}).ok());
+    InsertionSpec ins;
+    ins.name = "feed";
+    ins.region = InsertionSpec::Region::kBox;
+    ins.lo = Vec3(0.0, -0.005, -0.021);
+    ins.hi = Vec3(0.05, 0.005, -0.012);
+    ins.size.diameter = 3e-3;
+    ins.rate = 4000;
+    ins.interval = 5e-3;
+    ins.seed = 5;
+    EXPECT_TRUE(sys->add_inserter(ins).ok());
+    for (int s = 0; s < 20000; ++s) EXPECT_TRUE(sys->step().ok());
+    *stats = sys->stats();
+    return sys->particles().x;
+  };
+  SystemStats carried, rebuilt;
+  const std::vector<Vec3> a = run(true, &carried);
+  const std::vector<Vec3> b = run(false, &rebuilt);
+  ASSERT_GT(a.size(), 200u);
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) ASSERT_EQ(a[i], b[i]) << "particle " << i;
+  EXPECT_EQ(carried.rebuilds, rebuilt.rebuilds);
+  // The carried lists were in fact carried: far fewer full wall-list builds.
+  EXPECT_LT(2 * carried.wall_list_rebuilds, rebuilt.wall_list_rebuilds);
+}
+
 // A rigid STL mesh can turn like any wall: a square of two triangles, written to STL and
 // read back, as a turntable (same no-slip check as the analytic plane).
 TEST(MovingWalls, TurningStlMeshDragsARestingSphere) {

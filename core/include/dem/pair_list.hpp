@@ -76,6 +76,10 @@ class PairList {
   std::vector<Vec3> slot_force;            // force on the row particle i (j takes −it)
   std::vector<Vec3> slot_torque_neg;       // minus the torque on the partner j
   std::vector<std::uint32_t> rev_offsets{0};
+
+ private:
+  // Scratch of build(): the partners found for each block of rows (kept to reuse memory).
+  std::vector<std::vector<std::uint32_t>> block_partners_;
 };
 
 }  // namespace dem

@@ -32,6 +32,10 @@ struct SystemConfig {
   double skin = 1e-4;                   // neighbour-list skin, m
   double wall_margin = 0;               // extra reach of wall candidate lists beyond the
                                         // skin, m (0: the largest particle radius)
+  // Keep each wall's candidate list over pair rebuilds (renumbered, new particles tested)
+  // while the travel bound allows, instead of querying every particle again. The set of
+  // wall contacts is the same either way; false is for tests that check just that.
+  bool carry_wall_lists = true;
   contact::InteractionParams pp;        // particle–particle
   contact::InteractionParams pw;        // particle–wall
   double max_speed = 100;               // m/s; faster means the run has blown up
@@ -136,7 +140,7 @@ class System {
   const Particles& particles() const { return p_; }
   // For tests and set-up: direct access; call invalidate_lists() after moving particles.
   Particles& mutable_particles() { return p_; }
-  void invalidate_lists() { lists_valid_ = false; forces_valid_ = false; }
+  void invalidate_lists() { lists_valid_ = false; forces_valid_ = false; wall_lists_stale_ = true; }
   // Takes away (unweighed, not through an outlet) every live particle whose centre lies
   // in the box; returns their count and mass. For a job that stops a feed, e.g. empties
   // a funnel when the pour ends.
@@ -193,7 +197,11 @@ class System {
 
   explicit System(const SystemConfig& c) : cfg_(c) {}
   void rebuild_lists();
-  void rebuild_wall_list(std::size_t w);
+  // `drift`: particle travel since the last pair rebuild already counted against the margin.
+  void rebuild_wall_list(std::size_t w, double drift);
+  void carry_wall_list(std::size_t w, const std::vector<std::uint32_t>& order, std::size_t n_old_build,
+                       std::size_t n_before);
+  bool wall_list_expired(std::size_t w) const;
   void compute_forces();
   template <contact::RollingModel kRoll, bool kBridge, bool kUniform> void pair_forces();
   void gather_pair_forces();
@@ -225,7 +233,29 @@ class System {
   std::vector<double> wall_angle_;
   std::vector<double> wall_angle_at_build_;
   std::vector<double> wall_bound_radius_;  // max distance of the shape from its motion axis
-  std::vector<std::vector<std::uint32_t>> wall_candidates_;
+  // A wall's candidate list holds every particle within radius + reach + margin of its
+  // surface when it was built; it stays complete while no particle can have closed that
+  // margin: (bound on particle travel since) + (travel of the surface) < margin.
+  std::vector<double> wall_list_margin_;   // margin the list was built with (< 0: never built)
+  std::vector<double> wall_list_drift_;    // bound on particle travel since, at the last pair rebuild
+  bool wall_lists_stale_ = true;           // particles were moved or resized by hand: rebuild all
+  // A wall's candidates (ascending particle index), each with its clearance (distance to
+  // the surface less the contact range) measured at `x_build`.
+  struct WallList {
+    std::vector<std::uint32_t> particle;
+    std::vector<double> clearance;
+    std::vector<Vec3> x_build;
+    std::size_t size() const { return particle.size(); }
+    void clear() { particle.clear(); clearance.clear(); x_build.clear(); }
+    void push_back(std::uint32_t i, double c, const Vec3& x) {
+      particle.push_back(i);
+      clearance.push_back(c);
+      x_build.push_back(x);
+    }
+  };
+  std::vector<WallList> wall_lists_;
+  std::vector<double> clearance_scratch_;         // per particle, for rebuild_wall_list
+  std::vector<std::int32_t> carry_slot_scratch_;  // per old particle, for carry_wall_list
   std::vector<WallLoad> wall_loads_;
   std::vector<WallContactSlot> wall_slots_;  // kWallSlots per particle
   std::vector<std::vector<WallLoad>> wall_load_parts_;  // per candidate, summed in order

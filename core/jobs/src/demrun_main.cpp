@@ -57,6 +57,10 @@ void print_table(const dem::v1::JobResult& r) {
               p.host().c_str(), p.threads());
   std::printf("simulated %.4g s in %lld steps of %.4g s, %.0f particles on average\n", p.sim_time(),
               static_cast<long long>(p.steps()), p.dt(), p.mean_particles());
+  std::printf("neighbour list rebuilt %lld times (every %.1f steps), wall lists %lld times\n",
+              static_cast<long long>(p.list_rebuilds()),
+              p.list_rebuilds() > 0 ? double(p.steps()) / double(p.list_rebuilds()) : 0.0,
+              static_cast<long long>(p.wall_list_rebuilds()));
   std::printf("wall %.1f s, %.4g particle-steps, %.4g particle-steps/s\n", p.wall_seconds(), p.particle_steps(),
               p.particle_steps_per_s());
   for (const auto& n : p.notes()) std::printf("note: %s\n", n.c_str());

@@ -569,6 +569,8 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
   out.sim_time = sys.time();
   out.particle_steps = sys.stats().particle_steps;
   out.steps = sys.stats().steps;
+  out.list_rebuilds = sys.stats().rebuilds;
+  out.wall_list_rebuilds = sys.stats().wall_list_rebuilds;
   return out;
 }
 

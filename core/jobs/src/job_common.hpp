@@ -22,6 +22,8 @@ struct JobOutput {
   double sim_time = 0;
   double particle_steps = 0;
   std::int64_t steps = 0;
+  std::int64_t list_rebuilds = 0;
+  std::int64_t wall_list_rebuilds = 0;
   bool resumed = false;
 };
 

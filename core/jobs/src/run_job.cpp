@@ -43,6 +43,8 @@ Result<v1::JobResult> run_job(const v1::JobSpec& spec, const RunControl& control
   if (model.ok()) pv.set_dt(model->config.dt);
   pv.set_sim_time(o.sim_time);
   pv.set_steps(o.steps);
+  pv.set_list_rebuilds(o.list_rebuilds);
+  pv.set_wall_list_rebuilds(o.wall_list_rebuilds);
   pv.set_mean_particles(o.steps > 0 ? o.particle_steps / double(o.steps) : 0.0);
   pv.set_resumed(o.resumed);
   for (const auto& n : o.notes) pv.add_notes(n);
