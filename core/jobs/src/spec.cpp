@@ -47,7 +47,6 @@ constexpr Default kCommon[] = {
     {"real_particle_diameter", "4.54e-05"},
     {"adhesion_scaling", "none"},
     {"dt_fraction", "0.05"},
-    {"skin", "0.15"},
 };
 
 // The seed's feeders (Figure 1, Table 1) and the dimensions the seed does not give.
@@ -63,12 +62,16 @@ constexpr Default kFeeder[] = {
     {"hopper_width", "0.045"},
     {"hopper_height", "0.03"},
     {"feed_window", "5"},
+    // The turning screw moves particles fast: a wider skin rebuilds the lists less often
+    // (quick short feeder, 2 threads: skin 0.15 -> 117 s, 0.25 -> 100 s, 0.4 -> 103 s).
+    {"skin", "0.25"},
 };
 
 constexpr Default kRepose[] = {
     {"settle_kinetic_energy", "1e-4"},
     {"overflow_fraction", "0.5"},
     {"table_roughness", "0.25"},
+    {"skin", "0.15"},
 };
 
 struct PresetValues {

@@ -40,6 +40,7 @@ Result<InletBarrel> InletBarrel::make(const Vec3& axis_point, const Vec3& axis_d
   b.w0_ = std::max(window_s0, s0);
   b.w1_ = std::min(window_s1, s1);
   b.half_angle_ = half_angle;
+  b.cos_half_angle_ = std::cos(half_angle);
   return b;
 }
 
@@ -52,9 +53,11 @@ int InletBarrel::query(const Vec3& p, double max_distance, SurfacePoint out[kMax
   const double s = v.dot(axis_dir_);
   if (s < s0_ || s > s1_) return 0;
   const double a = v.dot(e1_), b = v.dot(e2_);
-  const double rho = std::hypot(a, b);
-  const double phi = std::atan2(b, a);
-  if (!in_window(s, phi)) {
+  // sqrt, not hypot (no overflow at a feeder's scale), and the angular test as
+  // cos(phi) >= cos(half_angle), i.e. a >= rho cos(half_angle): no atan2 per query.
+  const double rho = std::sqrt(a * a + b * b);
+  const bool in_opening = s >= w0_ && s <= w1_ && a >= rho * cos_half_angle_;
+  if (!in_opening) {
     const double d = radius_ - rho;
     if (!(d < max_distance)) return 0;
     const Vec3 u = rho > 0 ? Vec3((a * e1_ + b * e2_) / rho) : e1_;

@@ -45,6 +45,7 @@ class InletBarrel {
   double s0_ = 0, s1_ = 0;
   double w0_ = 0, w1_ = 0;
   double half_angle_ = 0;
+  double cos_half_angle_ = 1;
 };
 
 }  // namespace dem::geom
