@@ -440,6 +440,27 @@ TEST(Output, VtkAndCsvFilesAreWritten) {
   std::filesystem::remove(csv);
 }
 
+namespace {
+
+// A screw conveyor along +x: barrel (radius 22.5 mm) and shaft (9 mm) from x_lo to
+// 0.35 m, a flight (outer radius 17.5 mm, pitch 30 mm, 2 mm thick, conveying to +x) from
+// flight_x0 to 0.34 m turning with the shaft at rev_per_s, and an end plate at x = -5 mm.
+// Walls 0-3 in that order.
+void add_screw_conveyor(System& sys, double x_lo, double flight_x0, double rev_per_s) {
+  const WallMotion turn{Vec3::Zero(), Vec3::UnitX(), 2 * kPi * rev_per_s};
+  auto barrel = geom::CylinderInside::make(Vec3::Zero(), Vec3::UnitX(), 0.0225, x_lo, 0.35);
+  auto shaft = geom::CylinderOutside::make(Vec3::Zero(), Vec3::UnitX(), 0.009, x_lo, 0.35);
+  auto flight = geom::ScrewFlight::make(flight_x0, 0.34, 0.009, 0.0175, 0.03, 0.002, -1);
+  auto end = geom::Plane::make(Vec3(-0.005, 0, 0), Vec3::UnitX());
+  ASSERT_TRUE(barrel.ok() && shaft.ok() && flight.ok() && end.ok());
+  ASSERT_TRUE(sys.add_wall(Wall{"barrel", *barrel, {}}).ok());
+  ASSERT_TRUE(sys.add_wall(Wall{"shaft", *shaft, turn}).ok());
+  ASSERT_TRUE(sys.add_wall(Wall{"flight", *flight, turn}).ok());
+  ASSERT_TRUE(sys.add_wall(Wall{"end", *end, {}}).ok());
+}
+
+}  // namespace
+
 // A turning helicoid screw conveys: particles in a barrel around a left-handed flight
 // turning at +ω about +x advance along +x at about one pitch per revolution at most
 // (the flight's mid-surface x = c(φ − ωt) + kp moves by p per turn). Here: 5 turns at
@@ -451,17 +472,8 @@ TEST(MovingWalls, TurningScrewFlightConveysAlongItsAxis) {
   c.domain_lo = Vec3(-0.01, -0.03, -0.03);
   c.domain_hi = Vec3(0.35, 0.03, 0.03);
   auto sys = test::make(c);
-  const double omega = 2 * kPi * 5;
-  const WallMotion turn{Vec3::Zero(), Vec3::UnitX(), omega};
-  auto barrel = geom::CylinderInside::make(Vec3::Zero(), Vec3::UnitX(), 0.0225, -0.01, 0.35);
-  auto shaft = geom::CylinderOutside::make(Vec3::Zero(), Vec3::UnitX(), 0.009, -0.01, 0.35);
-  auto flight = geom::ScrewFlight::make(0.0, 0.34, 0.009, 0.0175, 0.03, 0.002, -1);
-  auto end = geom::Plane::make(Vec3(-0.005, 0, 0), Vec3::UnitX());
-  ASSERT_TRUE(barrel.ok() && shaft.ok() && flight.ok() && end.ok());
-  ASSERT_TRUE(sys->add_wall(Wall{"barrel", *barrel, {}}).ok());
-  ASSERT_TRUE(sys->add_wall(Wall{"shaft", *shaft, turn}).ok());
-  ASSERT_TRUE(sys->add_wall(Wall{"flight", *flight, turn}).ok());
-  ASSERT_TRUE(sys->add_wall(Wall{"end", *end, {}}).ok());
+  add_screw_conveyor(*sys, -0.01, 0.0, 5);
+  const auto flight = geom::ScrewFlight::make(0.0, 0.34, 0.009, 0.0175, 0.03, 0.002, -1);
   // 300 particles of 3 mm in the first two pitches, below the axis.
   Random rng(3);
   const double r = 1.5e-3;
@@ -514,16 +526,7 @@ TEST(MovingWalls, CarriedWallListsGiveTheTrajectoryOfListsRebuiltEachTime) {
     c.domain_hi = Vec3(0.35, 0.03, 0.03);
     c.carry_wall_lists = carry;
     auto sys = test::make(c);
-    const WallMotion turn{Vec3::Zero(), Vec3::UnitX(), 2 * kPi * 20};
-    auto barrel = geom::CylinderInside::make(Vec3::Zero(), Vec3::UnitX(), 0.0225, -0.02, 0.35);
-    auto shaft = geom::CylinderOutside::make(Vec3::Zero(), Vec3::UnitX(), 0.009, -0.02, 0.35);
-    auto flight = geom::ScrewFlight::make(-0.015, 0.34, 0.009, 0.0175, 0.03, 0.002, -1);
-    auto end = geom::Plane::make(Vec3(-0.005, 0, 0), Vec3::UnitX());
-    EXPECT_TRUE(barrel.ok() && shaft.ok() && flight.ok() && end.ok());
-    EXPECT_TRUE(sys->add_wall(Wall{"barrel", *barrel, {}}).ok());
-    EXPECT_TRUE(sys->add_wall(Wall{"shaft", *shaft, turn}).ok());
-    EXPECT_TRUE(sys->add_wall(Wall{"flight", *flight, turn}).ok());
-    EXPECT_TRUE(sys->add_wall(Wall{"end", *end, {}}).ok());
+    add_screw_conveyor(*sys, -0.02, -0.015, 20);
     InsertionSpec ins;
     ins.name = "feed";
     ins.region = InsertionSpec::Region::kBox;
