@@ -88,6 +88,11 @@ class SlurmExecutor final : public JobExecutor {
   Result<v1::JobResult> run_job(const v1::JobSpec& resolved, const jobs::RunControl& control,
                                 const RunContext& ctx) override;
 
+  void release(int64_t job_id) override {
+    std::error_code ec;
+    fs::remove_all(job_dir(job_id), ec);
+  }
+
   void cancel_detached(int64_t job_id, const std::string& cluster_job_id) override {
     const auto r = slurm({"scancel", cluster_job_id});
     log_line("job " + std::to_string(job_id) + ": scancel " + cluster_job_id +
@@ -333,7 +338,7 @@ Result<v1::JobResult> SlurmExecutor::run_job(const v1::JobSpec& resolved, const 
     log_line(tag + "demrun on the cluster reports code version " + result.provenance().code_version() +
              ", demd has " + expected + "; install the same build on both");
   }
-  fs::remove_all(dir, ec);
+  // The job folder (with the result file) stays until the result is stored: release().
   return result;
 }
 

@@ -202,6 +202,7 @@ void WorkerPool::run_one(const ClaimedJob& job) {
     stored = store_.finish_succeeded(job.id, job.attempt, result->value());
     if (stored.ok() && *stored) {
       log_line(tag + "succeeded");
+      executor_.release(job.id);
       if (!ckpt.empty()) {
         std::error_code ec;
         std::filesystem::remove(ckpt, ec);

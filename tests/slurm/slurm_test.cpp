@@ -4,6 +4,8 @@
 // flags, signals and restart are the real ones.
 //
 // Skipped, with the reason, when Slurm is not installed or the tests do not run as root.
+#include <filesystem>
+#include <thread>
 #include <netinet/in.h>
 #include <sqlite3.h>
 #include <sys/socket.h>
@@ -309,6 +311,12 @@ TEST_F(SlurmTest, RestartOfDemdFollowsJobsStillOnTheCluster) {
     EXPECT_EQ(j.state(), v1::JOB_STATE_SUCCEEDED) << j.DebugString() << read_all(log());
     EXPECT_EQ(j.cluster_job_id(), sid) << "followed the same Slurm job, not a new one";
     EXPECT_GE(j.attempts(), 2);
+    // The job's folder (its result file) went only once the result was stored: a demd
+    // killed between reading the result and storing it collects it again on restart.
+    // (It goes just after the state is stored, so allow the worker a moment.)
+    const std::string folder = dir_.file("work/job-" + std::to_string(id));
+    for (int k = 0; k < 100 && std::filesystem::exists(folder); ++k) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    EXPECT_FALSE(std::filesystem::exists(folder));
     // Exactly one sbatch per job over all restarts.
     EXPECT_EQ(query_int(dir_.file("jobs.db"), "SELECT count(*) FROM job_events WHERE job_id = " + std::to_string(id) +
                                                   " AND message LIKE 'on the cluster as Slurm job%'"),

@@ -52,6 +52,10 @@ class JobExecutor {
     (void)job_id;
     (void)cluster_job_id;
   }
+  // The job's result is in the database: what the executor kept so that a restarted
+  // demd could still collect it (a cluster job's result file) may go now. Until this is
+  // called, a crash loses nothing. No-op for local executors.
+  virtual void release(int64_t job_id) { (void)job_id; }
   // For the start-up log: "local" or "slurm (partition ...)".
   virtual std::string describe() { return "local"; }
 };
