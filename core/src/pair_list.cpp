@@ -81,8 +81,11 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
   // Row i holds the partners j > i. With the particles stored in cell order (as System
   // keeps them), j > i means j sits in i's own cell after i, or in one of the 13
   // neighbour cells with a larger index (those after i's in the z, y, x visiting order):
-  // the other 13 are never visited. In any other order all 27 are searched. Within a row
-  // the partners appear in visiting order, which depends only on the positions.
+  // the other 13 are never visited. Within a row the partners appear in visiting order,
+  // which depends only on the positions. Cell order is build()'s precondition (the cell
+  // ranges index the storage); for storage in another order (a test that flips every
+  // pair) all 27 cells are visited and j <= i skipped, as before this shortcut, but such
+  // a list is not complete.
   const bool cell_sorted = std::is_sorted(cell_of.begin(), cell_of.end());
   auto visit_row = [&](std::size_t i, auto&& emit) {
     const Vec3 xi = p.x[i];

@@ -103,7 +103,7 @@ Result<int> System::add_wall(Wall wall) {
   wall_angle_.push_back(0);
   wall_angle_at_build_.push_back(0);
   wall_bound_radius_.push_back(bound);
-  wall_list_margin_.push_back(-1);
+  wall_list_margin_.push_back(0);
   wall_list_drift_.push_back(0);
   wall_lists_.emplace_back();
   wall_loads_.emplace_back();
@@ -255,8 +255,8 @@ void System::rebuild_lists() {
 
 bool System::wall_list_expired(std::size_t w) const {
   // Until the next pair rebuild a particle moves at most half the skin from where it is.
-  return wall_list_margin_[w] < 0 ||
-         wall_list_drift_[w] + 0.5 * cfg_.skin + wall_surface_travel_bound(w) >= wall_list_margin_[w];
+  // (A list never built has margin 0: always expired.)
+  return wall_list_drift_[w] + 0.5 * cfg_.skin + wall_surface_travel_bound(w) >= wall_list_margin_[w];
 }
 
 double System::wall_surface_travel_bound(std::size_t w) const {
@@ -328,7 +328,8 @@ void System::carry_wall_list(std::size_t w, const std::vector<std::uint32_t>& or
   const double reach = cfg_.pw.reach();
   const Mat3 rot_t = Eigen::AngleAxisd(wall_angle_at_build_[w], wall.motion.axis_dir).toRotationMatrix().transpose();
   const Vec3 c = wall.motion.axis_point;
-  const WallList old_list = std::move(wall_lists_[w]);
+  WallList& old_list = carry_list_scratch_;  // swapped in: its memory is reused
+  std::swap(old_list, wall_lists_[w]);
   carry_slot_scratch_.assign(n_before, -1);
   for (std::size_t k = 0; k < old_list.size(); ++k) carry_slot_scratch_[old_list.particle[k]] = std::int32_t(k);
   WallList& list = wall_lists_[w];

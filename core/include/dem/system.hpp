@@ -236,7 +236,7 @@ class System {
   // A wall's candidate list holds every particle within radius + reach + margin of its
   // surface when it was built; it stays complete while no particle can have closed that
   // margin: (bound on particle travel since) + (travel of the surface) < margin.
-  std::vector<double> wall_list_margin_;   // margin the list was built with (< 0: never built)
+  std::vector<double> wall_list_margin_;   // margin the list was built with (0: never built)
   std::vector<double> wall_list_drift_;    // bound on particle travel since, at the last pair rebuild
   bool wall_lists_stale_ = true;           // particles were moved or resized by hand: rebuild all
   // A wall's candidates (ascending particle index), each with its clearance (distance to
@@ -256,6 +256,7 @@ class System {
   std::vector<WallList> wall_lists_;
   std::vector<double> clearance_scratch_;         // per particle, for rebuild_wall_list
   std::vector<std::int32_t> carry_slot_scratch_;  // per old particle, for carry_wall_list
+  WallList carry_list_scratch_;                  // the list being carried over
   std::vector<WallLoad> wall_loads_;
   std::vector<WallContactSlot> wall_slots_;  // kWallSlots per particle
   std::vector<std::vector<WallLoad>> wall_load_parts_;  // per candidate, summed in order

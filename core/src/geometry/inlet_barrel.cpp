@@ -44,20 +44,14 @@ Result<InletBarrel> InletBarrel::make(const Vec3& axis_point, const Vec3& axis_d
   return b;
 }
 
-bool InletBarrel::in_window(double s, double phi) const {
-  return s >= w0_ && s <= w1_ && std::abs(phi) <= half_angle_;
-}
-
 int InletBarrel::query(const Vec3& p, double max_distance, SurfacePoint out[kMaxSurfacePoints]) const {
   const Vec3 v = p - axis_point_;
   const double s = v.dot(axis_dir_);
   if (s < s0_ || s > s1_) return 0;
   const double a = v.dot(e1_), b = v.dot(e2_);
-  // sqrt, not hypot (no overflow at a feeder's scale), and the angular test as
-  // cos(phi) >= cos(half_angle), i.e. a >= rho cos(half_angle): no atan2 per query.
+  // sqrt, not hypot (no overflow at a feeder's scale); in_opening() needs no atan2.
   const double rho = std::sqrt(a * a + b * b);
-  const bool in_opening = s >= w0_ && s <= w1_ && a >= rho * cos_half_angle_;
-  if (!in_opening) {
+  if (!in_opening(s, a, rho)) {
     const double d = radius_ - rho;
     if (!(d < max_distance)) return 0;
     const Vec3 u = rho > 0 ? Vec3((a * e1_ + b * e2_) / rho) : e1_;

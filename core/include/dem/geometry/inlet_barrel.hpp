@@ -17,6 +17,8 @@
 //     so its distance is the Euclidean one, >= 0, with the normal from the edge to p.
 // The rim keeps a sphere from slipping through the seam where the hopper walls meet the
 // barrel, whatever the walls' resolution.
+#include <cmath>
+
 #include "dem/geometry/surface.hpp"
 
 namespace dem::geom {
@@ -31,12 +33,19 @@ class InletBarrel {
   // Never: the window breaks the symmetry (the barrel does not turn anyway).
   bool is_axisymmetric_about(const Vec3&, const Vec3&) const { return false; }
 
-  // True when the direction (perpendicular part of p - axis) at axial position s lies in
-  // the opening.
-  bool in_window(double s, double phi) const;
+  // True when the direction at angle phi from `up` (about the axis) at axial position s
+  // lies in the opening; the same test query() makes.
+  bool in_window(double s, double phi) const { return in_opening(s, std::cos(phi), 1.0); }
   double radius() const { return radius_; }
 
  private:
+  // True when the point at axial position s, with components (a, b) along e1, e2 and
+  // distance rho from the axis, looks out through the opening: s in the window and its
+  // angle from `up` within the half-angle (cos phi = a / rho >= cos half_angle).
+  bool in_opening(double s, double a, double rho) const {
+    return s >= w0_ && s <= w1_ && a >= rho * cos_half_angle_;
+  }
+
   Vec3 axis_point_ = Vec3::Zero();
   Vec3 axis_dir_ = Vec3::UnitX();
   Vec3 e1_ = Vec3::UnitZ();  // `up`, made perpendicular to the axis
