@@ -297,7 +297,8 @@ void System::rebuild_wall_list(std::size_t w, double drift) {
   std::visit(
       [&](const auto& shape) {
         const geom::Aabb box = shape.bounds();
-#pragma omp parallel for num_threads(threads()) schedule(static)
+        // Dynamic: the costly queries cluster (particles near the surface, in index order).
+#pragma omp parallel for num_threads(threads()) schedule(dynamic, 256)
         for (std::size_t i = 0; i < n; ++i) {
           if (p_.inv_mass[i] == 0) continue;
           const double contact_range = p_.radius[i] + reach;
@@ -356,7 +357,7 @@ void System::carry_wall_list(std::size_t w, const std::vector<std::uint32_t>& or
 // ---------------------------------------------------------------- forces
 
 template <RollingModel kRoll, bool kBridge, bool kUniform>
-void System::pair_forces() {
+void System::pair_rows(std::size_t row_begin, std::size_t row_end) {
   const contact::InteractionParams& pp = cfg_.pp;
   const double dt = cfg_.dt;
   const double reach = pp.reach();
@@ -376,85 +377,74 @@ void System::pair_forces() {
     L.slot_force[L.gather_slot[k]].setZero();
     L.slot_torque_neg[L.gather_slot[k]].setZero();
   };
-  // Each thread takes one contiguous run of rows holding an equal share of the list
-  // entries: its particles, their pairs and (mostly) their partners stay in its own
-  // cache, and the integration loops (schedule static) touch the same particles. (A
-  // dynamic schedule interleaved small chunks between the threads and scaled 1.5x on
-  // 2 cores, against 1.8x now.)
-#pragma omp parallel num_threads(threads())
-  {
-    const auto [row_begin, row_end] = L.row_range(omp_get_thread_num(), omp_get_num_threads());
-    for (std::size_t i = row_begin; i < row_end; ++i) {
-      const Vec3 xi = p_.x[i];
-      const double ri = p_.radius[i];
-      // The row particle's own sum is kept in registers; the partner's share goes to the
-      // pair's slot and is gathered by gather_pair_forces().
-      Vec3 f_i = Vec3::Zero(), t_i = Vec3::Zero();
-      for (std::uint32_t k = L.offsets[i]; k < L.offsets[i + 1]; ++k) {
-        const std::uint32_t j = L.partner[k];
-        const Vec3 d = xi - p_.x[j];
-        const double rsum = kUniform ? 2.0 * uniform_radius_ : ri + p_.radius[j];
-        const double range = rsum + reach;
-        const double r2 = d.squaredNorm();
-        if (r2 >= range * range) {
-          if (L.active[k] || L.bridge[k]) {  // contact (or bridge) ended
-            end_contact(k);
-            L.bridge[k] = 0;
-          }
-          continue;
+  for (std::size_t i = row_begin; i < row_end; ++i) {
+    const Vec3 xi = p_.x[i];
+    const double ri = p_.radius[i];
+    // The row particle's own sum is kept in registers; the partner's share goes to the
+    // pair's slot and is gathered by gather_pair_forces().
+    Vec3 f_i = Vec3::Zero(), t_i = Vec3::Zero();
+    for (std::uint32_t k = L.offsets[i]; k < L.offsets[i + 1]; ++k) {
+      const std::uint32_t j = L.partner[k];
+      const Vec3 d = xi - p_.x[j];
+      const double rsum = kUniform ? 2.0 * uniform_radius_ : ri + p_.radius[j];
+      const double range = rsum + reach;
+      const double r2 = d.squaredNorm();
+      if (r2 >= range * range) {
+        if (L.active[k] || L.bridge[k]) {  // contact (or bridge) ended
+          end_contact(k);
+          L.bridge[k] = 0;
         }
-        const double dist = std::sqrt(r2);
-        contact::ContactGeometry g;
-        g.normal = d * (1.0 / dist);
-        g.overlap = rsum - dist;
-        if (g.overlap <= 0 && !(kBridge && L.bridge[k])) {
-          if (L.active[k]) end_contact(k);
-          continue;
-        }
-        const double rj = p_.radius[j];
-        // Lever arms reach the contact point, which sits half the overlap inside each
-        // surface; with them, a pair turning as a rigid body has no slip at the contact.
-        g.radius_i = ri - 0.5 * g.overlap;
-        g.radius_j = rj - 0.5 * g.overlap;
-        if constexpr (kUniform) {
-          g.r_eff = u_r_eff;
-          g.gamma_n = u_gamma;
-          g.i_roll = u_i_roll;
-        } else {
-          g.r_eff = ri * rj / rsum;
-          g.gamma_n = contact::normal_damping(pp.normal, 1.0 / (p_.inv_mass[i] + p_.inv_mass[j]));
-          g.i_roll = 0;
-          if constexpr (kRoll == RollingModel::kEpsd)
-            g.i_roll = 1.0 / (1.0 / (kSphereAboutContact * p_.mass[i] * ri * ri) +
-                              1.0 / (kSphereAboutContact * p_.mass[j] * rj * rj));
-        }
-        g.v_rel = p_.v[i] - p_.v[j] - (g.radius_i * p_.w[i] + g.radius_j * p_.w[j]).cross(g.normal);
-        g.w_rel = p_.w[i] - p_.w[j];
-        const contact::ContactForce cf = contact::evaluate_contact<kRoll, kBridge>(
-            pp, g, dt, contact::ContactHistoryRef{L.shear[k], L.roll[k], L.bridge[k]});
-        f_i += cf.force;
-        t_i += cf.torque_i;
-        const std::uint32_t slot = L.gather_slot[k];
-        L.slot_force[slot] = cf.force;
-        L.slot_torque_neg[slot] = -cf.torque_j;
-        L.active[k] = 1;
+        continue;
       }
-      p_.f[i] = f_i;
-      p_.t[i] = t_i;
+      const double dist = std::sqrt(r2);
+      contact::ContactGeometry g;
+      g.normal = d * (1.0 / dist);
+      g.overlap = rsum - dist;
+      if (g.overlap <= 0 && !(kBridge && L.bridge[k])) {
+        if (L.active[k]) end_contact(k);
+        continue;
+      }
+      const double rj = p_.radius[j];
+      // Lever arms reach the contact point, which sits half the overlap inside each
+      // surface; with them, a pair turning as a rigid body has no slip at the contact.
+      g.radius_i = ri - 0.5 * g.overlap;
+      g.radius_j = rj - 0.5 * g.overlap;
+      if constexpr (kUniform) {
+        g.r_eff = u_r_eff;
+        g.gamma_n = u_gamma;
+        g.i_roll = u_i_roll;
+      } else {
+        g.r_eff = ri * rj / rsum;
+        g.gamma_n = contact::normal_damping(pp.normal, 1.0 / (p_.inv_mass[i] + p_.inv_mass[j]));
+        g.i_roll = 0;
+        if constexpr (kRoll == RollingModel::kEpsd)
+          g.i_roll = 1.0 / (1.0 / (kSphereAboutContact * p_.mass[i] * ri * ri) +
+                            1.0 / (kSphereAboutContact * p_.mass[j] * rj * rj));
+      }
+      g.v_rel = p_.v[i] - p_.v[j] - (g.radius_i * p_.w[i] + g.radius_j * p_.w[j]).cross(g.normal);
+      g.w_rel = p_.w[i] - p_.w[j];
+      const contact::ContactForce cf = contact::evaluate_contact<kRoll, kBridge>(
+          pp, g, dt, contact::ContactHistoryRef{L.shear[k], L.roll[k], L.bridge[k]});
+      f_i += cf.force;
+      t_i += cf.torque_i;
+      const std::uint32_t slot = L.gather_slot[k];
+      L.slot_force[slot] = cf.force;
+      L.slot_torque_neg[slot] = -cf.torque_j;
+      L.active[k] = 1;
     }
+    p_.f[i] = f_i;
+    p_.t[i] = t_i;
   }
-  gather_pair_forces();
 }
 
-// Every particle adds the rows naming it, in list order, to its own row's sum (so its
-// total is summed in an order fixed by the list, whatever the threads), then gravity.
-// The partner-ordered slots are read in sequence; inactive ones hold zeros.
-void System::gather_pair_forces() {
-  const std::size_t n = p_.size();
+// Every particle of [row_begin, row_end) adds the rows naming it, in list order, to its
+// own row's sum (so its total is summed in an order fixed by the list, whatever the
+// threads), then gravity. The partner-ordered slots are read in sequence; inactive ones
+// hold zeros. All rows must be done first.
+void System::gather_pair_forces(std::size_t row_begin, std::size_t row_end) {
   const PairList& L = pairs_;
   const Vec3 g = cfg_.gravity;
-#pragma omp parallel for num_threads(threads()) schedule(static)
-  for (std::size_t i = 0; i < n; ++i) {
+  for (std::size_t i = row_begin; i < row_end; ++i) {
     Vec3 f = p_.f[i];
     Vec3 t = p_.t[i];
     for (std::uint32_t r = L.rev_offsets[i]; r < L.rev_offsets[i + 1]; ++r) {
@@ -466,8 +456,10 @@ void System::gather_pair_forces() {
   }
 }
 
+// Wall w's forces on its candidates [k_begin, k_end); returns how many contacts found no
+// free history slot.
 template <class Shape, RollingModel kRoll, bool kBridge>
-void System::wall_forces_for(std::size_t w, const Shape& shape) {
+std::int64_t System::wall_candidates(std::size_t w, const Shape& shape, std::size_t k_begin, std::size_t k_end) {
   const Wall& wall = walls_[w];
   const contact::InteractionParams& pw = cfg_.pw;
   const double dt = cfg_.dt;
@@ -487,8 +479,7 @@ void System::wall_forces_for(std::size_t w, const Shape& shape) {
   const std::int64_t step = stats_.steps;
   const std::int64_t key_base = std::int64_t(w) << 24;
   std::int64_t overflow = 0;
-#pragma omp parallel for num_threads(threads()) schedule(static) reduction(+ : overflow)
-  for (std::size_t k = 0; k < cand.size(); ++k) {
+  for (std::size_t k = k_begin; k < k_end; ++k) {
     const std::size_t i = cand[k];
     WallLoad load;
     const double room = list.clearance[k] - surface_travel;
@@ -551,21 +542,74 @@ void System::wall_forces_for(std::size_t w, const Shape& shape) {
     p_.t[i] += t;
     parts[k] = load;
   }
-  stats_.wall_history_overflows += overflow;
-  WallLoad total;
-  for (const WallLoad& l : parts) {  // in candidate order: deterministic
-    total.force += l.force;
-    total.axial_torque += l.axial_torque;
-    total.contacts += l.contacts;
-  }
-  wall_loads_[w] = total;
+  return overflow;
 }
 
-template <RollingModel kRoll, bool kBridge>
-void System::wall_forces() {
-  for (std::size_t w = 0; w < walls_.size(); ++w)
-    std::visit([&](const auto& shape) { wall_forces_for<std::decay_t<decltype(shape)>, kRoll, kBridge>(w, shape); },
-               walls_[w].shape);
+// The force phase runs in one parallel region with one barrier. Before it, each thread
+// computes the pair rows of one contiguous run of particles; after it (all rows done),
+// each gathers the partners' shares for another run and adds, wall by wall, the forces
+// on the candidates among them. Every particle's force is summed in one order (its pair
+// row, the partners' shares, gravity, the walls in turn) whatever the runs, so results
+// do not depend on where they are split, and each thread stays in its own particles (and
+// cache). Each half has its own split, moved after every step so that the threads take
+// equally long (dem/thread_split.hpp): the costly particles (in contact with the
+// screw, under the bed) cluster in index order, and even shares of rows and of each
+// wall's candidates left one thread waiting for the other at every loop's end; the pair
+// rows and the walls are costly in different places, hence two splits. (Dealing the wall
+// candidates out in small chunks instead spread each particle over both caches and ran
+// 35 % slower.)
+template <RollingModel kRoll, bool kBridge, bool kUniform>
+void System::force_phase() {
+  const std::size_t n = p_.size();
+  const int t_count = threads();
+  if (pair_split_.parts() != t_count) {
+    // First split: equal shares of the pair list's entries, for both halves.
+    std::vector<double> bounds(std::size_t(t_count) + 1, 1.0);
+    bounds[0] = 0.0;
+    for (int t = 1; t < t_count; ++t)
+      bounds[std::size_t(t)] = n > 0 ? double(pairs_.row_range(t, t_count).first) / double(n) : 0.0;
+    pair_split_.reset(bounds);
+    wall_split_.reset(bounds);
+  }
+  std::int64_t overflow = 0;
+#pragma omp parallel num_threads(t_count) reduction(+ : overflow)
+  {
+    const int t = omp_get_thread_num(), team = omp_get_num_threads();
+    const double start = omp_get_wtime();
+    {
+      const auto [row_begin, row_end] = pair_split_.range(t, team, n);
+      pair_rows<kRoll, kBridge, kUniform>(row_begin, row_end);
+    }
+    const double rows_done = omp_get_wtime();
+#pragma omp barrier
+    const double resumed = omp_get_wtime();
+    const auto [row_begin, row_end] = wall_split_.range(t, team, n);
+    gather_pair_forces(row_begin, row_end);
+    for (std::size_t w = 0; w < walls_.size(); ++w) {
+      const std::vector<std::uint32_t>& cand = wall_lists_[w].particle;  // ascending
+      const std::size_t k_begin = std::size_t(std::lower_bound(cand.begin(), cand.end(), row_begin) - cand.begin());
+      const std::size_t k_end = std::size_t(std::lower_bound(cand.begin(), cand.end(), row_end) - cand.begin());
+      std::visit(
+          [&](const auto& shape) {
+            overflow += wall_candidates<std::decay_t<decltype(shape)>, kRoll, kBridge>(w, shape, k_begin, k_end);
+          },
+          walls_[w].shape);
+    }
+    pair_split_.record(t, rows_done - start);
+    wall_split_.record(t, omp_get_wtime() - resumed);
+  }
+  stats_.wall_history_overflows += overflow;
+  for (std::size_t w = 0; w < walls_.size(); ++w) {
+    WallLoad total;
+    for (const WallLoad& l : wall_load_parts_[w]) {  // in candidate order: deterministic
+      total.force += l.force;
+      total.axial_torque += l.axial_torque;
+      total.contacts += l.contacts;
+    }
+    wall_loads_[w] = total;
+  }
+  pair_split_.rebalance();
+  wall_split_.rebalance();
 }
 
 void System::compute_forces() {
@@ -573,8 +617,7 @@ void System::compute_forces() {
   const bool bridge = cfg_.pp.bridge.enabled() || cfg_.pw.bridge.enabled();
   const RollingModel roll = cfg_.pp.rolling.model != RollingModel::kNone ? cfg_.pp.rolling.model : cfg_.pw.rolling.model;
   auto run = [&]<RollingModel R, bool B>() {
-    if (uniform_) pair_forces<R, B, true>(); else pair_forces<R, B, false>();
-    wall_forces<R, B>();
+    if (uniform_) force_phase<R, B, true>(); else force_phase<R, B, false>();
   };
   switch (roll) {
     case RollingModel::kNone: bridge ? run.template operator()<RollingModel::kNone, true>() : run.template operator()<RollingModel::kNone, false>(); break;

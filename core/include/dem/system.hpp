@@ -19,6 +19,7 @@
 #include "dem/pair_list.hpp"
 #include "dem/particles.hpp"
 #include "dem/random.hpp"
+#include "dem/thread_split.hpp"
 #include "dem/walls.hpp"
 
 namespace dem {
@@ -203,11 +204,12 @@ class System {
                        std::size_t n_before);
   bool wall_list_expired(std::size_t w) const;
   void compute_forces();
-  template <contact::RollingModel kRoll, bool kBridge, bool kUniform> void pair_forces();
-  void gather_pair_forces();
-  template <contact::RollingModel kRoll, bool kBridge> void wall_forces();
+  template <contact::RollingModel kRoll, bool kBridge, bool kUniform> void force_phase();
+  template <contact::RollingModel kRoll, bool kBridge, bool kUniform>
+  void pair_rows(std::size_t row_begin, std::size_t row_end);
   template <class Shape, contact::RollingModel kRoll, bool kBridge>
-  void wall_forces_for(std::size_t w, const Shape& shape);
+  std::int64_t wall_candidates(std::size_t w, const Shape& shape, std::size_t k_begin, std::size_t k_end);
+  void gather_pair_forces(std::size_t row_begin, std::size_t row_end);
   void insert_particles();
   void remove_particle(std::size_t i);
   double wall_surface_travel_bound(std::size_t w) const;
@@ -258,6 +260,9 @@ class System {
   std::vector<std::int32_t> carry_slot_scratch_;  // per old particle, for carry_wall_list
   WallList carry_list_scratch_;                  // the list being carried over
   std::vector<WallLoad> wall_loads_;
+  // How the two halves of the force phase split the particles among the threads.
+  ThreadSplit pair_split_;  // pair rows
+  ThreadSplit wall_split_;  // partners' shares, gravity, walls
   std::vector<WallContactSlot> wall_slots_;  // kWallSlots per particle
   std::vector<std::vector<WallLoad>> wall_load_parts_;  // per candidate, summed in order
 
