@@ -56,6 +56,31 @@ TEST(InletBarrel, IsOpenUnderTheHopperWithARimAtTheWindowEdges) {
   EXPECT_FALSE(b.in_window(0.03, 2.0));
 }
 
+// A particle on the hopper's end wall, above the barrel's top, straddling the plane of
+// the window's downstream edge (x = 60 mm): the distance must not jump there. Without
+// the rim's shadow the point just past the edge saw the barrel wall below it, 10 mm
+// "deep" (an overlap of a whole diameter and more: a blow-up had it been listed).
+TEST(InletBarrel, DistanceIsContinuousAboveTheBarrelAcrossTheWindowEdge) {
+  const auto b = barrel();
+  geom::SurfacePoint in[geom::kMaxSurfacePoints], out[geom::kMaxSurfacePoints];
+  const double z = 0.0325;  // 10 mm above the barrel's top
+  ASSERT_EQ(b.query(Vec3(0.06 - 1e-9, 0, z), 0.02, in), 1);
+  ASSERT_EQ(b.query(Vec3(0.06 + 1e-9, 0, z), 0.02, out), 1);
+  EXPECT_NEAR(in[0].distance, 0.01, 1e-8);
+  EXPECT_NEAR(out[0].distance, 0.01, 1e-8);
+  EXPECT_NEAR(out[0].normal.z(), 1.0, 1e-6);
+  // Further along, the edge recedes: the distance is the Euclidean one to it.
+  ASSERT_EQ(b.query(Vec3(0.065, 0, z), 0.02, out), 1);
+  EXPECT_NEAR(out[0].distance, std::hypot(0.005, 0.01), 1e-12);
+  // Past the shadow (further from the edge than above the barrel) a point outside the
+  // barrel is pushed back into it again, at any depth.
+  ASSERT_EQ(b.query(Vec3(0.08, 0, z), 0.001, out), 1);
+  EXPECT_NEAR(out[0].distance, -0.01, 1e-12);
+  // Outside the window's angle (beside the barrel) nothing changes: the wall.
+  ASSERT_EQ(b.query(Vec3(0.061, -0.03, -0.005), 0.001, out), 1);
+  EXPECT_NEAR(out[0].distance, 0.0225 - std::hypot(0.03, 0.005), 1e-12);
+}
+
 // Handedness -1 and a positive rotation about +x carry the flight surface toward +x (the
 // outlet): at a fixed world angle, turning the body by +a moves the surface by -c a.
 TEST(ScrewHandedness, LeftHandedFlightTurningPositiveConveysTowardPlusX) {

@@ -51,6 +51,27 @@ int InletBarrel::query(const Vec3& p, double max_distance, SurfacePoint out[kMax
   const double a = v.dot(e1_), b = v.dot(e2_);
   // sqrt, not hypot (no overflow at a feeder's scale); in_opening() needs no atan2.
   const double rho = std::sqrt(a * a + b * b);
+  // Outside the barrel, within the opening's angle, axially past an arc edge of the window
+  // by less than its height above the barrel (over the hopper's end wall, say): in the
+  // rim's shadow. Its nearest surface is that edge, as it was just inside the window; the
+  // wall below would put it deep "inside" the wall one step after it stood clear of it.
+  if (rho > radius_ && a >= rho * cos_half_angle_) {
+    const double depth = rho - radius_;
+    double edge = std::nan("");
+    int element = -1;
+    if (w0_ > s0_ && s < w0_ && w0_ - s < depth) { edge = w0_; element = kArcStart; }
+    if (w1_ < s1_ && s > w1_ && s - w1_ < depth) { edge = w1_; element = kArcEnd; }
+    if (element >= 0) {
+      const Vec3 q = axis_point_ + edge * axis_dir_ + radius_ * Vec3((a * e1_ + b * e2_) / rho);
+      const double d = (p - q).norm();
+      if (!(d < max_distance)) return 0;
+      out[0].point = q;
+      out[0].normal = (p - q) / d;
+      out[0].distance = d;
+      out[0].element = element;
+      return 1;
+    }
+  }
   if (!in_opening(s, a, rho)) {
     const double d = radius_ - rho;
     if (!(d < max_distance)) return 0;

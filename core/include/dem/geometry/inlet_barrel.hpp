@@ -15,6 +15,9 @@
 //     the same s; the arc edges s = w0 and s = w1 (where they are not the barrel's own
 //     ends) are circles about the axis, nearest at the same phi. The rim is a thin edge,
 //     so its distance is the Euclidean one, >= 0, with the normal from the edge to p.
+//   * outside the barrel (rho > R) within the window's angle, axially past an arc edge
+//     by less than rho - R: that arc edge, as just inside the window (the rim's shadow;
+//     with the wall instead the distance would jump from +(rho - R) to -(rho - R) there).
 // The rim keeps a sphere from slipping through the seam where the hopper walls meet the
 // barrel, whatever the walls' resolution.
 #include <cmath>
