@@ -54,7 +54,8 @@ class PairList {
 
   std::size_t pair_count() const { return partner.size(); }
   // Rows [first, second) of part `part` out of `parts` contiguous runs holding equal
-  // shares of the entries (how the pair loops split the work among threads).
+  // shares of the entries (the force phase's first split among threads, before it has
+  // timed any step).
   std::pair<std::size_t, std::size_t> row_range(int part, int parts) const;
   void clear() { *this = PairList(); }
 

@@ -55,24 +55,13 @@ int InletBarrel::query(const Vec3& p, double max_distance, SurfacePoint out[kMax
   // by less than its height above the barrel (over the hopper's end wall, say): in the
   // rim's shadow. Its nearest surface is that edge, as it was just inside the window; the
   // wall below would put it deep "inside" the wall one step after it stood clear of it.
+  int shadow_edge = -1;
   if (rho > radius_ && a >= rho * cos_half_angle_) {
     const double depth = rho - radius_;
-    double edge = std::nan("");
-    int element = -1;
-    if (w0_ > s0_ && s < w0_ && w0_ - s < depth) { edge = w0_; element = kArcStart; }
-    if (w1_ < s1_ && s > w1_ && s - w1_ < depth) { edge = w1_; element = kArcEnd; }
-    if (element >= 0) {
-      const Vec3 q = axis_point_ + edge * axis_dir_ + radius_ * Vec3((a * e1_ + b * e2_) / rho);
-      const double d = (p - q).norm();
-      if (!(d < max_distance)) return 0;
-      out[0].point = q;
-      out[0].normal = (p - q) / d;
-      out[0].distance = d;
-      out[0].element = element;
-      return 1;
-    }
+    if (w0_ > s0_ && s < w0_ && w0_ - s < depth) shadow_edge = kArcStart;
+    if (w1_ < s1_ && s > w1_ && s - w1_ < depth) shadow_edge = kArcEnd;
   }
-  if (!in_opening(s, a, rho)) {
+  if (shadow_edge < 0 && !in_opening(s, a, rho)) {
     const double d = radius_ - rho;
     if (!(d < max_distance)) return 0;
     const Vec3 u = rho > 0 ? Vec3((a * e1_ + b * e2_) / rho) : e1_;
@@ -82,7 +71,8 @@ int InletBarrel::query(const Vec3& p, double max_distance, SurfacePoint out[kMax
     out[0].element = kLateral;
     return 1;
   }
-  // In the opening: the nearest point of the rim (see the header for the candidates).
+  // In the opening or its shadow: the nearest point of the rim (see the header for the
+  // candidates; in the shadow, only the edge casting it).
   double best = 1e300;
   Vec3 best_point = Vec3::Zero();
   int best_element = -1;
@@ -94,15 +84,19 @@ int InletBarrel::query(const Vec3& p, double max_distance, SurfacePoint out[kMax
       best_element = element;
     }
   };
-  const Vec3 on_axis = axis_point_ + s * axis_dir_;
-  for (int sign : {+1, -1}) {
-    const double ang = sign * half_angle_;
-    consider(on_axis + radius_ * (std::cos(ang) * e1_ + std::sin(ang) * e2_), sign > 0 ? kEdgePlus : kEdgeMinus);
-  }
   const Vec3 u = rho > 0 ? Vec3((a * e1_ + b * e2_) / rho) : e1_;
-  // An arc edge exists only where the barrel goes on beyond the window.
-  if (w0_ > s0_) consider(axis_point_ + w0_ * axis_dir_ + radius_ * u, kArcStart);
-  if (w1_ < s1_) consider(axis_point_ + w1_ * axis_dir_ + radius_ * u, kArcEnd);
+  if (shadow_edge >= 0) {
+    consider(axis_point_ + (shadow_edge == kArcStart ? w0_ : w1_) * axis_dir_ + radius_ * u, shadow_edge);
+  } else {
+    const Vec3 on_axis = axis_point_ + s * axis_dir_;
+    for (int sign : {+1, -1}) {
+      const double ang = sign * half_angle_;
+      consider(on_axis + radius_ * (std::cos(ang) * e1_ + std::sin(ang) * e2_), sign > 0 ? kEdgePlus : kEdgeMinus);
+    }
+    // An arc edge exists only where the barrel goes on beyond the window.
+    if (w0_ > s0_) consider(axis_point_ + w0_ * axis_dir_ + radius_ * u, kArcStart);
+    if (w1_ < s1_) consider(axis_point_ + w1_ * axis_dir_ + radius_ * u, kArcEnd);
+  }
   if (!(best < max_distance) || best <= 0) return 0;
   out[0].point = best_point;
   out[0].normal = (p - best_point) / best;
