@@ -163,6 +163,20 @@ Expected<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config
              (has_ckpt ? "will resume from checkpoint " + ckpt : "no checkpoint, will restart from the beginning"));
   }
 
+  // A demd killed between storing a result and removing the job's cluster folder left it
+  // behind; the result is safe in the database, so the folder goes now. A FAILED job's
+  // folder stays: its error message points there for the logs.
+  int removed = 0;
+  for (const int64_t id : impl->executor->kept_jobs()) {
+    const auto job = impl->store->get_job(id);
+    if (job.ok() && job->state() != v1::JOB_STATE_SUCCEEDED && job->state() != v1::JOB_STATE_CANCELLED) continue;
+    if (!job.ok() && job.error().code != ServiceError::Code::kNotFound) continue;
+    impl->executor->release(id);
+    ++removed;
+  }
+  if (removed > 0)
+    log_line("removed " + std::to_string(removed) + " cluster job folder(s) of finished or deleted jobs left by an earlier demd");
+
   impl->service = std::make_unique<DemServiceImpl>(impl->config, *impl->store, *impl->pool, impl->hub,
                                                    *impl->executor);
   grpc::EnableDefaultHealthCheckService(true);

@@ -586,7 +586,10 @@ grpc::ServerUnaryReactor* DemServiceImpl::DeleteJob(grpc::CallbackServerContext*
                                                     const v1::DeleteJobRequest* req, v1::DeleteJobResponse*) {
   DEM_AUTHORIZE(Rpc::kDeleteJob);
   auto o = store_.delete_job(req->id());
-  if (o.ok()) log_line("job " + std::to_string(req->id()) + ": deleted by " + who->user);
+  if (o.ok()) {
+    log_line("job " + std::to_string(req->id()) + ": deleted by " + who->user);
+    executor_.release(req->id());  // a FAILED cluster job's folder, kept for its logs until now
+  }
   return finish(ctx, o);
 }
 

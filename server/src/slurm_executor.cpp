@@ -2,6 +2,7 @@
 
 #include <google/protobuf/util/json_util.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -91,6 +92,21 @@ class SlurmExecutor final : public JobExecutor {
   void release(int64_t job_id) override {
     std::error_code ec;
     fs::remove_all(job_dir(job_id), ec);
+    if (ec) log_line("job " + std::to_string(job_id) + ": could not remove " + job_dir(job_id).string() + ": " + ec.message());
+  }
+
+  std::vector<int64_t> kept_jobs() override {
+    std::vector<int64_t> ids;
+    std::error_code ec;
+    for (fs::directory_iterator it(c_.work_dir, ec), end; !ec && it != end; it.increment(ec)) {
+      const std::string name = it->path().filename().string();
+      if (name.rfind("job-", 0) != 0 || name.size() == 4 || name.size() > 22) continue;
+      if (name.find_first_not_of("0123456789", 4) != std::string::npos) continue;
+      if (!it->is_directory(ec)) continue;
+      ids.push_back(std::stoll(name.substr(4)));
+    }
+    std::sort(ids.begin(), ids.end());
+    return ids;
   }
 
   void cancel_detached(int64_t job_id, const std::string& cluster_job_id) override {

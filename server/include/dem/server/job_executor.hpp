@@ -7,6 +7,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "dem/jobs/run_job.hpp"
 #include "dem/types.hpp"
@@ -56,6 +57,10 @@ class JobExecutor {
   // demd could still collect it (a cluster job's result file) may go now. Until this is
   // called, a crash loses nothing. No-op for local executors.
   virtual void release(int64_t job_id) { (void)job_id; }
+  // The jobs whose files the executor still keeps (a cluster job's folder). A demd killed
+  // between storing a result and release() leaves one behind; at start-up the server
+  // releases those whose job is finished or deleted. Empty for local executors.
+  virtual std::vector<int64_t> kept_jobs() { return {}; }
   // For the start-up log: "local" or "slurm (partition ...)".
   virtual std::string describe() { return "local"; }
 };
