@@ -15,7 +15,10 @@ set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 option(DEM_NATIVE "Optimise for the build machine's CPU (-march=native)" OFF)
 set(DEM_OPT_FLAGS -O3)
 if(DEM_NATIVE)
-  list(APPEND DEM_OPT_FLAGS -march=native)
+  # No fused multiply-adds even where the CPU has them: a result must not depend on the
+  # machine that computed it (the shared database caches results), and the AVX2 pair
+  # kernel must match the scalar law bit for bit.
+  list(APPEND DEM_OPT_FLAGS -march=native -ffp-contract=off)
 endif()
 # No -ffast-math: results must be reproducible bit for bit and NaN checks must work.
 add_compile_options(-Wall -Wextra "$<$<CONFIG:Release>:${DEM_OPT_FLAGS}>")

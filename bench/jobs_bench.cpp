@@ -1,7 +1,8 @@
 // jobs_bench: speed of the three jobs and the issue-3 physics checks, as one report.
 //
 //   jobs_bench speed  [--threads T] [--paper-sim-time S] [--jobs repose,short_feeder,long_feeder]
-//   jobs_bench checks [--threads T] [--seeds N] [--only NAME,...] [--set key=value ...]
+//   jobs_bench checks [--threads T] [--seeds N] [--adhesions F,...] [--repose-seeds N]
+//                     [--only NAME,...] [--set key=value ...]
 //
 // speed: each job at `quick` (as resolved, full length) and at `paper` scale (shortened
 // to --paper-sim-time simulated seconds of its main phase and extrapolated to the full
@@ -9,10 +10,13 @@
 // wall hour and the extrapolated wall time of the full job.
 //
 // checks (all at `quick` unless --set changes it; each is one line of the report):
-//   repose_adhesion   angle and porosity at adhesion 0, 1e-6, 5e-6 N (area scaling)
+//   repose_adhesion   angle and porosity at adhesion 0, 1e-6, 5e-6 N (area scaling; other
+//                     forces with --repose-adhesions) over --repose-seeds seeds: the
+//                     seed-to-seed scatter
 //   repose_rolling    angle at rolling friction 0, 0.1, 0.3
 //   alpha_rps         X at rps 0.4, 0.5, 0.6, 0.7, 0.82: alpha through the origin, R^2, flag
-//   alpha_adhesion    alpha at adhesion 0 and 5e-6 N (area scaling) over --seeds seeds
+//   alpha_adhesion    alpha at adhesion 0 and 5e-6 N (area scaling; other forces with
+//                     --adhesions) over --seeds seeds
 //   alpha_rpm_scale   alpha at rpm_scale 1, 8, 33 (rpm_scale 1 is long: see --set sim_time)
 // Every run's wall time is printed; nothing is estimated unless the line says so.
 #include <CLI/CLI.hpp>
@@ -39,6 +43,9 @@ struct Options {
   int seeds = 3;
   double paper_sim_time = 0.02;
   double quick_sim_time = 0;  // 0: the full quick job
+  int repose_seeds = 1;
+  std::vector<double> adhesions = {0.0, 5e-6};
+  std::vector<double> repose_adhesions = {0.0, 1e-6, 5e-6};
   std::vector<std::string> only, jobs, sets, presets = {"quick", "paper"};
 };
 
@@ -124,14 +131,25 @@ std::string num(double v) {
 int checks(const Options& o) {
   std::printf("# jobs_bench checks, %d threads, seeds %d\n", o.threads, o.seeds);
   if (wanted(o, "repose_adhesion")) {
-    for (double f : {0.0, 1e-6, 5e-6}) {
-      auto r = run(spec_of(v1::REPOSE, "quick"), o, {"adhesion_force=" + num(f), "adhesion_scaling=area"});
-      if (!r.ok()) continue;
-      auto m = scalars(*r);
-      std::printf("repose_adhesion  F=%-7g angle %6.2f +- %5.2f deg  porosity %.4f  heap %4.0f  wall %.0f s\n", f,
-                  m["repose_angle_deg"], m["repose_angle_spread_deg"], m["porosity"], m["heap_particles"],
-                  r->provenance().wall_seconds());
-      std::fflush(stdout);
+    for (double f : o.repose_adhesions) {
+      std::vector<double> angle, porosity;
+      for (int k = 0; k < o.repose_seeds; ++k) {
+        auto r = run(spec_of(v1::REPOSE, "quick", std::uint64_t(k + 1)), o,
+                     {"adhesion_force=" + num(f), "adhesion_scaling=area"});
+        if (!r.ok()) continue;
+        auto m = scalars(*r);
+        angle.push_back(m["repose_angle_deg"]);
+        porosity.push_back(m["porosity"]);
+        std::printf("repose_adhesion  F=%-7g seed %d angle %6.2f +- %5.2f deg  porosity %.4f  heap %4.0f  wall %.0f s\n", f,
+                    k + 1, m["repose_angle_deg"], m["repose_angle_spread_deg"], m["porosity"], m["heap_particles"],
+                    r->provenance().wall_seconds());
+        std::fflush(stdout);
+      }
+      if (angle.size() > 1)
+        std::printf("repose_adhesion  F=%-7g over %zu seeds: angle %.2f, seed-to-seed sd %.2f deg (standard error %.2f); "
+                    "porosity %.4f, sd %.4f\n",
+                    f, angle.size(), analysis::mean(angle), analysis::sample_std_dev(angle), analysis::std_error_of_mean(angle),
+                    analysis::mean(porosity), analysis::sample_std_dev(porosity));
     }
   }
   if (wanted(o, "repose_rolling")) {
@@ -167,7 +185,7 @@ int checks(const Options& o) {
     }
   }
   if (wanted(o, "alpha_adhesion")) {
-    for (double f : {0.0, 5e-6}) {
+    for (double f : o.adhesions) {
       std::vector<double> a;
       for (int k = 0; k < o.seeds; ++k) {
         auto r = run(spec_of(v1::SHORT_FEEDER, "quick", std::uint64_t(k + 1)), o,
@@ -214,6 +232,9 @@ int main(int argc, char** argv) {
   sp->add_option("--presets", o.presets, "which presets")->delimiter(',')->check(CLI::IsMember({"quick", "paper", "test"}));
   sp->add_option("--jobs", o.jobs, "which jobs")->delimiter(',');
   ch->add_option("--seeds", o.seeds, "seeds for alpha_adhesion");
+  ch->add_option("--adhesions", o.adhesions, "adhesion forces (N) for alpha_adhesion")->delimiter(',');
+  ch->add_option("--repose-seeds", o.repose_seeds, "seeds for repose_adhesion (its seed-to-seed scatter)");
+  ch->add_option("--repose-adhesions", o.repose_adhesions, "adhesion forces (N) for repose_adhesion")->delimiter(',');
   ch->add_option("--only", o.only, "which checks")->delimiter(',');
   CLI11_PARSE(app, argc, argv);
   return sp->parsed() ? speed(o) : checks(o);

@@ -161,6 +161,7 @@ Status System::load_checkpoint(const std::string& path) {
   if (p_.v.size() != n || p_.id.size() != n || x_at_build_.size() != n || wall_slots_.size() != n * kWallSlots ||
       pairs_.offsets.size() != (n_at_build == n ? n + 1 : pairs_.offsets.size()))
     return corrupt("array sizes disagree");
+  pairs_.restored();
   n_at_build_ = n_at_build;
   uniform_ = uniform;
   lists_valid_ = lists_valid;

@@ -163,6 +163,7 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
   }
 
   offsets.swap(new_offsets);
+  longest_row_ = kUnknown;
   partner.swap(new_partner);
   shear.swap(new_shear);
   roll.swap(new_roll);
@@ -179,6 +180,17 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
     for (std::uint32_t k = offsets[i]; k < offsets[i + 1]; ++k) gather_slot[k] = fill[partner[k]]++;
   slot_force.assign(m, Vec3::Zero());
   slot_torque_neg.assign(m, Vec3::Zero());
+  find_first_rows();
+}
+
+void PairList::find_first_rows() {
+  const std::size_t n = offsets.size() - 1;
+  first_row.resize(n);
+  for (std::size_t j = 0; j < n; ++j) first_row[j] = std::uint32_t(j);
+  // Rows ascending: the first row to name j is the smallest (every row naming j is < j).
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::uint32_t k = offsets[i]; k < offsets[i + 1]; ++k)
+      if (first_row[partner[k]] == partner[k]) first_row[partner[k]] = std::uint32_t(i);
 }
 
 std::pair<std::size_t, std::size_t> PairList::row_range(int part, int parts) const {

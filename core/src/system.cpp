@@ -357,42 +357,67 @@ void System::carry_wall_list(std::size_t w, const std::vector<std::uint32_t>& or
 // ---------------------------------------------------------------- forces
 
 template <RollingModel kRoll, bool kBridge, bool kUniform>
-void System::pair_rows(std::size_t row_begin, std::size_t row_end) {
-  const contact::InteractionParams& pp = cfg_.pp;
+void System::pair_rows(std::size_t row_begin, std::size_t row_end, std::size_t own_begin, std::size_t own_end) {
+  // Everything the loop reads is copied into locals and restrict pointers first. The
+  // loop stores bytes (the active and bridge flags), and a byte store may alias any
+  // object: through members, the compiler would reload every array's address and every
+  // constant after each such store.
+  const contact::InteractionParams pp = cfg_.pp;
   const double dt = cfg_.dt;
   const double reach = pp.reach();
-  PairList& L = pairs_;
+  const Vec3* __restrict x = p_.x.data();
+  const Vec3* __restrict v = p_.v.data();
+  const Vec3* __restrict w = p_.w.data();
+  const double* __restrict radius = p_.radius.data();
+  const double* __restrict inv_mass = p_.inv_mass.data();
+  const double* __restrict mass = p_.mass.data();
+  Vec3* __restrict f_out = p_.f.data();
+  Vec3* __restrict t_out = p_.t.data();
+  const std::uint32_t* __restrict offsets = pairs_.offsets.data();
+  const std::uint32_t* __restrict partner = pairs_.partner.data();
+  const std::uint32_t* __restrict gather_slot = pairs_.gather_slot.data();
+  Vec3* __restrict shear = pairs_.shear.data();
+  Vec3* __restrict roll = pairs_.roll.data();
+  std::uint8_t* __restrict bridge = pairs_.bridge.data();
+  std::uint8_t* __restrict active = pairs_.active.data();
+  Vec3* __restrict slot_force = pairs_.slot_force.data();
+  Vec3* __restrict slot_torque_neg = pairs_.slot_torque_neg.data();
+  const std::uint32_t* __restrict first_row = pairs_.first_row.data();
+  const Vec3 g_accel = cfg_.gravity;
   // All particles alike (the usual case): the pair constants are the same for every
   // contact, which saves a square root and two divisions per contact.
   constexpr double kSphereAboutContact = 1.4;  // I + m R² = (2/5 + 1) m R²
+  const double u_rsum = 2.0 * uniform_radius_;
   const double u_r_eff = 0.5 * uniform_radius_;
   const double u_gamma = contact::normal_damping(pp.normal, 0.5 * uniform_mass_);
   const double u_i_roll = 0.5 * kSphereAboutContact * uniform_mass_ * uniform_radius_ * uniform_radius_;
-  // A contact that ended drops its history, and its slot goes back to zero (the gather
-  // adds every slot).
-  auto end_contact = [&L](std::uint32_t k) {
-    L.shear[k].setZero();
-    L.roll[k].setZero();
-    L.active[k] = 0;
-    L.slot_force[L.gather_slot[k]].setZero();
-    L.slot_torque_neg[L.gather_slot[k]].setZero();
+  // A contact that ended drops its history, and its slot goes back to zero (a gather
+  // adds every slot of the particle it completes).
+  auto end_contact = [&](std::uint32_t k) {
+    shear[k].setZero();
+    roll[k].setZero();
+    active[k] = 0;
+    slot_force[gather_slot[k]].setZero();
+    slot_torque_neg[gather_slot[k]].setZero();
   };
   for (std::size_t i = row_begin; i < row_end; ++i) {
-    const Vec3 xi = p_.x[i];
-    const double ri = p_.radius[i];
-    // The row particle's own sum is kept in registers; the partner's share goes to the
-    // pair's slot and is gathered by gather_pair_forces().
+    const Vec3 xi = x[i];
+    const double ri = radius[i];
+    // The row particle's own sum is kept in registers; the partner's share goes straight
+    // to the partner when this thread owns it and all its naming rows, else to the pair's
+    // slot, which complete_shared_forces() adds after the barrier.
     Vec3 f_i = Vec3::Zero(), t_i = Vec3::Zero();
-    for (std::uint32_t k = L.offsets[i]; k < L.offsets[i + 1]; ++k) {
-      const std::uint32_t j = L.partner[k];
-      const Vec3 d = xi - p_.x[j];
-      const double rsum = kUniform ? 2.0 * uniform_radius_ : ri + p_.radius[j];
+    const std::uint32_t k_end = offsets[i + 1];
+    for (std::uint32_t k = offsets[i]; k < k_end; ++k) {
+      const std::uint32_t j = partner[k];
+      const Vec3 d = xi - x[j];
+      const double rsum = kUniform ? u_rsum : ri + radius[j];
       const double range = rsum + reach;
       const double r2 = d.squaredNorm();
       if (r2 >= range * range) {
-        if (L.active[k] || L.bridge[k]) {  // contact (or bridge) ended
+        if (active[k] || bridge[k]) {  // contact (or bridge) ended
           end_contact(k);
-          L.bridge[k] = 0;
+          bridge[k] = 0;
         }
         continue;
       }
@@ -400,11 +425,11 @@ void System::pair_rows(std::size_t row_begin, std::size_t row_end) {
       contact::ContactGeometry g;
       g.normal = d * (1.0 / dist);
       g.overlap = rsum - dist;
-      if (g.overlap <= 0 && !(kBridge && L.bridge[k])) {
-        if (L.active[k]) end_contact(k);
+      if (g.overlap <= 0 && !(kBridge && bridge[k])) {
+        if (active[k]) end_contact(k);
         continue;
       }
-      const double rj = p_.radius[j];
+      const double rj = radius[j];
       // Lever arms reach the contact point, which sits half the overlap inside each
       // surface; with them, a pair turning as a rigid body has no slip at the contact.
       g.radius_i = ri - 0.5 * g.overlap;
@@ -415,44 +440,186 @@ void System::pair_rows(std::size_t row_begin, std::size_t row_end) {
         g.i_roll = u_i_roll;
       } else {
         g.r_eff = ri * rj / rsum;
-        g.gamma_n = contact::normal_damping(pp.normal, 1.0 / (p_.inv_mass[i] + p_.inv_mass[j]));
+        g.gamma_n = contact::normal_damping(pp.normal, 1.0 / (inv_mass[i] + inv_mass[j]));
         g.i_roll = 0;
         if constexpr (kRoll == RollingModel::kEpsd)
-          g.i_roll = 1.0 / (1.0 / (kSphereAboutContact * p_.mass[i] * ri * ri) +
-                            1.0 / (kSphereAboutContact * p_.mass[j] * rj * rj));
+          g.i_roll = 1.0 / (1.0 / (kSphereAboutContact * mass[i] * ri * ri) +
+                            1.0 / (kSphereAboutContact * mass[j] * rj * rj));
       }
-      g.v_rel = p_.v[i] - p_.v[j] - (g.radius_i * p_.w[i] + g.radius_j * p_.w[j]).cross(g.normal);
-      g.w_rel = p_.w[i] - p_.w[j];
+      g.v_rel = v[i] - v[j] - (g.radius_i * w[i] + g.radius_j * w[j]).cross(g.normal);
+      g.w_rel = w[i] - w[j];
       const contact::ContactForce cf = contact::evaluate_contact<kRoll, kBridge>(
-          pp, g, dt, contact::ContactHistoryRef{L.shear[k], L.roll[k], L.bridge[k]});
+          pp, g, dt, contact::ContactHistoryRef{shear[k], roll[k], bridge[k]});
       f_i += cf.force;
       t_i += cf.torque_i;
-      const std::uint32_t slot = L.gather_slot[k];
-      L.slot_force[slot] = cf.force;
-      L.slot_torque_neg[slot] = -cf.torque_j;
-      L.active[k] = 1;
+      if (j < own_end && first_row[j] >= own_begin) {
+        f_out[j] -= cf.force;
+        t_out[j] += cf.torque_j;
+      } else {
+        const std::uint32_t slot = gather_slot[k];
+        slot_force[slot] = cf.force;
+        slot_torque_neg[slot] = -cf.torque_j;
+      }
+      active[k] = 1;
     }
-    p_.f[i] = f_i;
-    p_.t[i] = t_i;
+    finish_row(i, f_i, t_i, first_row[i] >= own_begin, f_out, t_out, g_accel);
   }
 }
 
-// Every particle of [row_begin, row_end) adds the rows naming it, in list order, to its
-// own row's sum (so its total is summed in an order fixed by the list, whatever the
-// threads), then gravity. The partner-ordered slots are read in sequence; inactive ones
-// hold zeros. All rows must be done first.
-void System::gather_pair_forces(std::size_t row_begin, std::size_t row_end) {
+// pair_rows<kNone, false, true> through the AVX2 batch kernel (contact/pair_batch.hpp),
+// with the same results bit for bit. Three passes over each run of rows: (1) the
+// entries in range are copied into the batch's per-component arrays, those out of range
+// end their contacts as in pair_rows; (2) the kernel computes the batch four contacts at
+// a time; (3) in list order, each contact's results go to the history, the slots and its
+// row's sum (the same order of additions as pair_rows).
+void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::size_t own_begin,
+                               std::size_t own_end, contact::PairBatch& batch) {
+  using PB = contact::PairBatch;
+  constexpr std::size_t kBatchContacts = 128;  // with the longest row, the batch stays in L1
+  const std::size_t cap = batch.capacity();
+  const contact::InteractionParams& pp = cfg_.pp;
+  contact::UniformPairLaw law;
+  law.rsum = 2.0 * uniform_radius_;
+  law.radius = uniform_radius_;
+  law.stiffness = pp.normal.stiffness;
+  law.gamma_n = contact::normal_damping(pp.normal, 0.5 * uniform_mass_);
+  law.clamped = pp.normal.law == contact::DashpotLaw::kClamped;
+  law.k_t = pp.tangential.stiffness_ratio * pp.normal.stiffness;
+  law.gamma_t = pp.tangential.damping_ratio * law.gamma_n;
+  law.friction = pp.tangential.friction;
+  law.adhesion = pp.adhesion_force;
+  law.dt = cfg_.dt;
+  const double range2 = (law.rsum + pp.reach()) * (law.rsum + pp.reach());
+  const Vec3* __restrict x = p_.x.data();
+  const Vec3* __restrict v = p_.v.data();
+  const Vec3* __restrict w = p_.w.data();
+  Vec3* __restrict f_out = p_.f.data();
+  Vec3* __restrict t_out = p_.t.data();
+  const std::uint32_t* __restrict offsets = pairs_.offsets.data();
+  const std::uint32_t* __restrict partner = pairs_.partner.data();
+  const std::uint32_t* __restrict gather_slot = pairs_.gather_slot.data();
+  Vec3* __restrict shear = pairs_.shear.data();
+  Vec3* __restrict roll = pairs_.roll.data();
+  std::uint8_t* __restrict bridge = pairs_.bridge.data();
+  std::uint8_t* __restrict active = pairs_.active.data();
+  Vec3* __restrict slot_force = pairs_.slot_force.data();
+  Vec3* __restrict slot_torque_neg = pairs_.slot_torque_neg.data();
+  const std::uint32_t* __restrict first_row = pairs_.first_row.data();
+  const Vec3 g_accel = cfg_.gravity;
+  std::uint32_t* __restrict entry = batch.entry.data();
+  std::uint32_t* __restrict row_end_count = batch.row_end.data();
+  constexpr std::size_t G = PB::kGroup;  // field f of a contact at contact(c)[f * G]
+  // A contact that ended drops its history, and its slot goes back to zero (a gather
+  // adds every slot of the particle it completes).
+  auto end_contact = [&](std::uint32_t k) {
+    shear[k].setZero();
+    roll[k].setZero();
+    active[k] = 0;
+    slot_force[gather_slot[k]].setZero();
+    slot_torque_neg[gather_slot[k]].setZero();
+  };
+  std::size_t i = row_begin;
+  while (i < row_end) {
+    // (1) whole rows, while the next fits (the batch holds kBatchContacts plus the
+    // longest row, and as many rows).
+    const std::size_t batch_first = i;
+    std::size_t n = 0;
+    for (; i < row_end && n < kBatchContacts && i - batch_first < cap; ++i) {
+      if (n + (offsets[i + 1] - offsets[i]) + 3 > cap) break;  // the row does not fit (+3: padding)
+      const Vec3 xi = x[i], vi = v[i], wi = w[i];
+      // Every entry is written at n and kept (n advances) only if in range: no branch
+      // on a test that goes either way from one entry to the next.
+      const std::uint32_t k_end = offsets[i + 1];
+      for (std::uint32_t k = offsets[i]; k < k_end; ++k) {
+        const std::uint32_t j = partner[k];
+        const Vec3 d = xi - x[j];
+        const double r2 = d.squaredNorm();
+        const unsigned in_range = !(r2 >= range2);
+        const Vec3 dv = vi - v[j];
+        const Vec3& wj = w[j];
+        const Vec3& s = shear[k];
+        double* e = batch.contact(n);
+        e[PB::kDx * G] = d.x(), e[PB::kDy * G] = d.y(), e[PB::kDz * G] = d.z(), e[PB::kR2 * G] = r2;
+        e[PB::kVx * G] = dv.x(), e[PB::kVy * G] = dv.y(), e[PB::kVz * G] = dv.z();
+        e[PB::kWix * G] = wi.x(), e[PB::kWiy * G] = wi.y(), e[PB::kWiz * G] = wi.z();
+        e[PB::kWjx * G] = wj.x(), e[PB::kWjy * G] = wj.y(), e[PB::kWjz * G] = wj.z();
+        e[PB::kSx * G] = s.x(), e[PB::kSy * G] = s.y(), e[PB::kSz * G] = s.z();
+        entry[n] = k;
+        n += in_range;
+        // Bitwise, so that the compiler does not branch on in_range first.
+        if (__builtin_expect((in_range ^ 1u) & unsigned(active[k] | bridge[k]), 0)) {  // contact (or bridge) ended
+          end_contact(k);
+          bridge[k] = 0;
+        }
+      }
+      row_end_count[i - batch_first] = std::uint32_t(n);
+    }
+    if (i == batch_first) {
+      // A row longer than the batch (the batch is sized for the longest row, so only if
+      // the list changed behind its back): the scalar law, same results.
+      pair_rows<RollingModel::kNone, false, true>(i, i + 1, own_begin, own_end);
+      ++i;
+      continue;
+    }
+    // (2) the last group of four is padded with copies of the first contact.
+    if (n > 0) {
+      const double* first = batch.contact(0);
+      for (std::size_t c = n; c % G != 0; ++c)
+        for (std::size_t field = 0; field < PB::kFieldCount; ++field) batch.contact(c)[field * G] = first[field * G];
+      contact::evaluate_pair_batch(law, batch, n);
+    }
+    // (3)
+    std::size_t c = 0;
+    for (std::size_t r = batch_first; r < i; ++r) {
+      Vec3 f_i = Vec3::Zero(), t_i = Vec3::Zero();
+      for (const std::size_t c_end = row_end_count[r - batch_first]; c < c_end; ++c) {
+        const std::uint32_t k = entry[c];
+        const double* e = batch.contact(c);
+        if (e[PB::kValid * G] == 0) {
+          if (active[k]) end_contact(k);
+          continue;
+        }
+        const Vec3 force(e[PB::kFx * G], e[PB::kFy * G], e[PB::kFz * G]);
+        const Vec3 torque(e[PB::kTx * G], e[PB::kTy * G], e[PB::kTz * G]);
+        f_i += force;
+        t_i += torque;
+        shear[k] = Vec3(e[PB::kSx * G], e[PB::kSy * G], e[PB::kSz * G]);
+        const std::uint32_t j = partner[k];  // the partner's torque equals i's (equal radii)
+        if (j < own_end && first_row[j] >= own_begin) {
+          f_out[j] -= force;
+          t_out[j] += torque;
+        } else {
+          const std::uint32_t slot = gather_slot[k];
+          slot_force[slot] = force;
+          slot_torque_neg[slot] = -torque;
+        }
+        active[k] = 1;
+      }
+      finish_row(r, f_i, t_i, first_row[r] >= own_begin, f_out, t_out, g_accel);
+    }
+  }
+}
+
+// Particles of [begin, end) whose partners' shares went to slots (those named by a row
+// of another thread's run: `own` gives the runs) add them, in list order, to their own
+// row's sum, then gravity: the same additions, in the same order, as finish_row() makes
+// for the others. All rows must be done first.
+void System::complete_shared_forces(std::size_t begin, std::size_t end, int team) {
   const PairList& L = pairs_;
   const Vec3 g = cfg_.gravity;
-  for (std::size_t i = row_begin; i < row_end; ++i) {
-    Vec3 f = p_.f[i];
-    Vec3 t = p_.t[i];
+  const std::size_t n = p_.size();
+  int owner = 0;
+  std::pair<std::size_t, std::size_t> own = pair_split_.range(0, team, n);
+  for (std::size_t i = begin; i < end; ++i) {
+    while (i >= own.second && owner + 1 < team) own = pair_split_.range(++owner, team, n);
+    if (L.first_row[i] >= own.first) continue;  // finished by its row
+    Vec3 f = Vec3::Zero(), t = Vec3::Zero();
     for (std::uint32_t r = L.rev_offsets[i]; r < L.rev_offsets[i + 1]; ++r) {
       f -= L.slot_force[r];
       t -= L.slot_torque_neg[r];  // t − (−τ) is t + τ bit for bit
     }
-    p_.f[i] = f + p_.mass[i] * g;
-    p_.t[i] = t;
+    p_.f[i] = (f + p_.f[i]) + p_.mass[i] * g;
+    p_.t[i] = t + p_.t[i];
   }
 }
 
@@ -571,20 +738,38 @@ void System::force_phase() {
     pair_split_.reset(bounds);
     wall_split_.reset(bounds);
   }
+  // The batch kernel computes the common model only; its batches are sized here, outside
+  // the parallel region, so that no step allocates once the lists have settled.
+  constexpr bool kBatchable = kRoll == RollingModel::kNone && !kBridge && kUniform;
+  const bool batched = kBatchable && cfg_.vector_pair_kernel && contact::pair_batch_available();
+  if (batched) {
+    if (pair_batches_.size() < std::size_t(t_count)) pair_batches_.resize(std::size_t(t_count));
+    const std::size_t longest = pairs_.longest_row();
+    for (contact::PairBatch& b : pair_batches_) b.reserve(128 + longest + 4);
+  }
   std::int64_t overflow = 0;
 #pragma omp parallel num_threads(t_count) reduction(+ : overflow)
   {
     const int t = omp_get_thread_num(), team = omp_get_num_threads();
     const double start = omp_get_wtime();
     {
+      // The partners' shares are summed into the forces of this thread's particles as
+      // its rows go, from zero.
       const auto [row_begin, row_end] = pair_split_.range(t, team, n);
-      pair_rows<kRoll, kBridge, kUniform>(row_begin, row_end);
+      for (std::size_t i = row_begin; i < row_end; ++i) {
+        p_.f[i].setZero();
+        p_.t[i].setZero();
+      }
+      if (batched)
+        pair_rows_batched(row_begin, row_end, row_begin, row_end, pair_batches_[std::size_t(t)]);
+      else
+        pair_rows<kRoll, kBridge, kUniform>(row_begin, row_end, row_begin, row_end);
     }
     const double rows_done = omp_get_wtime();
 #pragma omp barrier
     const double resumed = omp_get_wtime();
     const auto [row_begin, row_end] = wall_split_.range(t, team, n);
-    gather_pair_forces(row_begin, row_end);
+    complete_shared_forces(row_begin, row_end, team);
     for (std::size_t w = 0; w < walls_.size(); ++w) {
       const std::vector<std::uint32_t>& cand = wall_lists_[w].particle;  // ascending
       const std::size_t k_begin = std::size_t(std::lower_bound(cand.begin(), cand.end(), row_begin) - cand.begin());

@@ -3,11 +3,14 @@
 // contact history of every pair and the pair forces of the current step.
 //
 // Half list: each pair (i, j) appears once, in row i with i < j. Forces are computed per
-// pair; the row particle sums its own share in place, the partner's share goes to a slot
-// and is gathered per particle over the rows that name it (the transposed list). Every
-// particle's sum therefore runs in an order fixed by the list, whatever the number of
-// threads: results are identical bit for bit across thread counts, with no write races
-// and no atomics.
+// pair. Every particle's pair force is (partners' shares, in row order) + (its own row's
+// sum, in entry order), whatever the number of threads: results are identical bit for bit
+// across thread counts, with no write races and no atomics. Each thread takes a run of
+// rows; a partner whose rows all lie in that run (first_row) gets its share added
+// straight into its force as the rows go, which are in order; any other partner's share
+// goes to a slot and is added, in the same order, after all rows are done (through the
+// transposed list). With one thread no slot is used.
+#include <algorithm>
 #include <cstdint>
 #include <utility>
 #include <vector>
@@ -53,6 +56,21 @@ class PairList {
              const std::vector<std::int32_t>& new_to_old, int threads);
 
   std::size_t pair_count() const { return partner.size(); }
+  // Entries in the longest row (computed on demand after a build or a restore).
+  std::size_t longest_row() const {
+    if (longest_row_ == kUnknown) {
+      longest_row_ = 0;
+      for (std::size_t i = 0; i + 1 < offsets.size(); ++i)
+        longest_row_ = std::max<std::size_t>(longest_row_, offsets[i + 1] - offsets[i]);
+    }
+    return longest_row_;
+  }
+  // Must be called when the list is replaced from outside build() (checkpoint restore):
+  // recomputes what is derived from it.
+  void restored() {
+    longest_row_ = kUnknown;
+    find_first_rows();
+  }
   // Rows [first, second) of part `part` out of `parts` contiguous runs holding equal
   // shares of the entries (the force phase's first split among threads, before it has
   // timed any step).
@@ -68,17 +86,24 @@ class PairList {
   std::vector<std::uint8_t> bridge;
   // Per-step state per entry; `active` = 0 means no force this step.
   std::vector<std::uint8_t> active;
-  // The partner's share of each pair force, stored where the partner's gather reads it:
-  // slot gather_slot[k] of the partner-ordered arrays, which hold, for particle j, the
-  // entries naming j (in row order) at rev_offsets[j] .. rev_offsets[j+1]-1. The gather
-  // then streams through them. A slot is zero while its pair has no force, so the gather
-  // needs no test (and x − (+0) = x keeps every sum bit for bit).
+  // The partner's share of a pair force when it cannot be added straight in (see above),
+  // stored where the partner's gather reads it: slot gather_slot[k] of the partner-ordered
+  // arrays, which hold, for particle j, the entries naming j (in row order) at
+  // rev_offsets[j] .. rev_offsets[j+1]-1. A slot is zero while its pair has no force, so
+  // the gather needs no test (and x − (+0) = x keeps every sum bit for bit).
   std::vector<std::uint32_t> gather_slot;  // per entry
   std::vector<Vec3> slot_force;            // force on the row particle i (j takes −it)
   std::vector<Vec3> slot_torque_neg;       // minus the torque on the partner j
   std::vector<std::uint32_t> rev_offsets{0};
+  // Per particle j: the first (smallest) row naming j, or j when no row does. A thread
+  // whose rows [b, e) hold j and every row naming j (first_row[j] >= b) adds the partner
+  // shares straight into j's force; other particles get theirs through the slots.
+  std::vector<std::uint32_t> first_row;
 
  private:
+  void find_first_rows();
+  static constexpr std::size_t kUnknown = ~std::size_t(0);
+  mutable std::size_t longest_row_ = kUnknown;
   // Scratch of build(): the partners found for each block of rows (kept to reuse memory).
   std::vector<std::vector<std::uint32_t>> block_partners_;
 };

@@ -15,6 +15,7 @@
 #include <utility>
 #include <vector>
 
+#include "dem/contact/pair_batch.hpp"
 #include "dem/contact/params.hpp"
 #include "dem/pair_list.hpp"
 #include "dem/particles.hpp"
@@ -44,6 +45,10 @@ struct SystemConfig {
   // pair). 0.2 gives at least five steps per contact.
   double max_dt_fraction = 0.2;
   int threads = 0;                      // OpenMP threads (0 = OpenMP's default)
+  // Particle pairs through the AVX2 batch kernel where the CPU has AVX2 and the model is
+  // the common one (equal particles, no rolling resistance, no liquid bridge). Results
+  // are the same bit for bit either way; false is for the test that checks just that.
+  bool vector_pair_kernel = true;
 };
 
 // Particle diameters: all equal, or lognormal (σ of ln d) clipped to [min, max].
@@ -205,11 +210,27 @@ class System {
   bool wall_list_expired(std::size_t w) const;
   void compute_forces();
   template <contact::RollingModel kRoll, bool kBridge, bool kUniform> void force_phase();
+  // Rows [row_begin, row_end) of a thread whose run of particles is [own_begin, own_end).
   template <contact::RollingModel kRoll, bool kBridge, bool kUniform>
-  void pair_rows(std::size_t row_begin, std::size_t row_end);
+  void pair_rows(std::size_t row_begin, std::size_t row_end, std::size_t own_begin, std::size_t own_end);
+  void pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::size_t own_begin, std::size_t own_end,
+                         contact::PairBatch& batch);
+  // Row i's own sums f_i, t_i are done. A particle whose partners' shares all came
+  // straight in (`complete`) gets its total: (those shares + own sum) + gravity; the
+  // others keep their own sum until complete_shared_forces() adds the slots to it.
+  void finish_row(std::size_t i, const Vec3& f_i, const Vec3& t_i, bool complete, Vec3* f, Vec3* t,
+                  const Vec3& gravity) const {
+    if (complete) {
+      f[i] = (f[i] + f_i) + p_.mass[i] * gravity;
+      t[i] = t[i] + t_i;
+    } else {
+      f[i] = f_i;
+      t[i] = t_i;
+    }
+  }
+  void complete_shared_forces(std::size_t begin, std::size_t end, int team);
   template <class Shape, contact::RollingModel kRoll, bool kBridge>
   std::int64_t wall_candidates(std::size_t w, const Shape& shape, std::size_t k_begin, std::size_t k_end);
-  void gather_pair_forces(std::size_t row_begin, std::size_t row_end);
   void insert_particles();
   void remove_particle(std::size_t i);
   double wall_surface_travel_bound(std::size_t w) const;
@@ -263,6 +284,7 @@ class System {
   // How the two halves of the force phase split the particles among the threads.
   ThreadSplit pair_split_;  // pair rows
   ThreadSplit wall_split_;  // partners' shares, gravity, walls
+  std::vector<contact::PairBatch> pair_batches_;  // per thread, for pair_rows_batched
   std::vector<WallContactSlot> wall_slots_;  // kWallSlots per particle
   std::vector<std::vector<WallLoad>> wall_load_parts_;  // per candidate, summed in order
 
