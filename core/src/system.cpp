@@ -527,23 +527,17 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
     for (; i < row_end && n < kBatchContacts && i - batch_first < cap; ++i) {
       if (n + (offsets[i + 1] - offsets[i]) + 3 > cap) break;  // the row does not fit (+3: padding)
       const Vec3 xi = x[i], vi = v[i], wi = w[i];
-      // Every entry is written at n and kept (n advances) only if in range: no branch
-      // on a test that goes either way from one entry to the next.
+      // Every entry's geometry is written at n and kept (n advances) only if in range: no
+      // branch on a test that goes either way from one entry to the next. The kinematics
+      // and history are then copied for the entries kept only.
+      const std::size_t row_first = n;
       const std::uint32_t k_end = offsets[i + 1];
       for (std::uint32_t k = offsets[i]; k < k_end; ++k) {
-        const std::uint32_t j = partner[k];
-        const Vec3 d = xi - x[j];
+        const Vec3 d = xi - x[partner[k]];
         const double r2 = d.squaredNorm();
         const unsigned in_range = !(r2 >= range2);
-        const Vec3 dv = vi - v[j];
-        const Vec3& wj = w[j];
-        const Vec3& s = shear[k];
         double* e = batch.contact(n);
         e[PB::kDx * G] = d.x(), e[PB::kDy * G] = d.y(), e[PB::kDz * G] = d.z(), e[PB::kR2 * G] = r2;
-        e[PB::kVx * G] = dv.x(), e[PB::kVy * G] = dv.y(), e[PB::kVz * G] = dv.z();
-        e[PB::kWix * G] = wi.x(), e[PB::kWiy * G] = wi.y(), e[PB::kWiz * G] = wi.z();
-        e[PB::kWjx * G] = wj.x(), e[PB::kWjy * G] = wj.y(), e[PB::kWjz * G] = wj.z();
-        e[PB::kSx * G] = s.x(), e[PB::kSy * G] = s.y(), e[PB::kSz * G] = s.z();
         entry[n] = k;
         n += in_range;
         // Bitwise, so that the compiler does not branch on in_range first.
@@ -551,6 +545,18 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
           end_contact(k);
           bridge[k] = 0;
         }
+      }
+      for (std::size_t c = row_first; c < n; ++c) {
+        const std::uint32_t k = entry[c];
+        const std::uint32_t j = partner[k];
+        const Vec3 dv = vi - v[j];
+        const Vec3& wj = w[j];
+        const Vec3& s = shear[k];
+        double* e = batch.contact(c);
+        e[PB::kVx * G] = dv.x(), e[PB::kVy * G] = dv.y(), e[PB::kVz * G] = dv.z();
+        e[PB::kWix * G] = wi.x(), e[PB::kWiy * G] = wi.y(), e[PB::kWiz * G] = wi.z();
+        e[PB::kWjx * G] = wj.x(), e[PB::kWjy * G] = wj.y(), e[PB::kWjz * G] = wj.z();
+        e[PB::kSx * G] = s.x(), e[PB::kSy * G] = s.y(), e[PB::kSz * G] = s.z();
       }
       row_end_count[i - batch_first] = std::uint32_t(n);
     }

@@ -42,6 +42,10 @@ constexpr int kSamplesPerWindow = 25;
 // Random close packing of equal spheres: the densest a random bed gets, used for the
 // geometric bound on alpha when the trough probe had no reading.
 constexpr double kRandomClosePacking = 0.64;
+// Largest hold-up drift over the feed windows, as a fraction of the feed rate, that still
+// counts as steady (the hold-up of a steady feeder wanders by a few per cent with the
+// flights' phase; a barrel still filling drifts by tens of per cent).
+constexpr double kMaxHoldupDrift = 0.05;
 constexpr double kGravity = 9.81;
 constexpr double kMeshTile = 0.005;  // m, edge of the hopper-wall mesh tiles
 constexpr int kHopperArcStrips = 48;
@@ -468,7 +472,7 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
     }
   }
   // Steady averages.
-  std::vector<double> tq, hold, hold_tot, por, np;
+  std::vector<double> tq, hold, hold_t, hold_tot, por, np;
   std::vector<double> pitch_mass;
   int pitch_n = 0;
   for (std::size_t k = 0; k < samples.size(); ++k) {
@@ -476,6 +480,7 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
     if (x.t + 1e-12 < steady_start) continue;
     if (k > 0) tq.push_back(x.torque);
     hold.push_back(x.holdup);
+    hold_t.push_back(x.t);
     hold_tot.push_back(x.holdup_total);
     if (x.porosity >= 0) por.push_back(x.porosity);
     np.push_back(x.particles);
@@ -504,12 +509,29 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
   fill_mean = pitch_mass.empty() ? std::nan("") : fill_mean / double(pitch_mass.size());
   const double fill_solid = fill_mean / (p.density() * pitch_free);  // solid fraction of the free pitch volume
 
+  // Mass balance: at steady state the hold-up stays put. A discharge rate that looks
+  // steady while the hold-up still grows (a long barrel filling from the inlet, its fill
+  // front not yet at the outlet) is the rate of a transient, whatever the windows say.
+  double drift = std::nan("");
+  if (hold_t.size() >= 3 && x_model > 0) {
+    auto fit = analysis::fit_line(hold_t, hold);
+    if (fit.ok()) drift = fit->slope * 1e3 / x_model;
+  }
+  if (std::isfinite(drift) && std::abs(drift) > kMaxHoldupDrift) {
+    notes.push_back("NOT AT STEADY STATE: over the feed windows the hold-up " +
+                    std::string(drift > 0 ? "grew" : "fell") + " at " + fmt(std::abs(drift) * 100) +
+                    " % of the feed rate (mass balance: at steady state it stays put); alpha is that of a "
+                    "transient; run longer (transient_revolutions) or pre-fill closer to the steady fill "
+                    "(prefill_fraction)");
+  }
+
   add_scalar(r, "feed_rate_g_s", feed, "g/s");
   add_scalar(r, "feed_rate_stderr_g_s", feed_se, "g/s");
   add_scalar(r, "alpha_g_per_rev", alpha, "g/rev");
   add_scalar(r, "alpha_stderr_g_per_rev", feed_se / p.rps(), "g/rev");
   add_scalar(r, "holdup_g", mean_or_nan(hold) * 1e3, "g");
   add_scalar(r, "holdup_total_g", mean_or_nan(hold_tot) * 1e3, "g");
+  add_scalar(r, "holdup_drift_fraction", drift, "1");
   add_scalar(r, "fill_per_pitch_g", fill_mean * 1e3, "g");
   add_scalar(r, "fill_solid_fraction", fill_solid, "1");
   add_scalar(r, "fill_degree", std::isfinite(solid) ? fill_solid / solid : std::nan(""), "1");
