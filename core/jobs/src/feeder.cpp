@@ -143,6 +143,7 @@ struct Setup {
   Geometry g;
   int screw = -1, shaft = -1, shaft_end = -1;
   int outlet_end = -1, outlet_below = -1;
+  std::vector<int> outlet_outside;  // beside and above the barrel, downstream of the hopper
   double omega = 0;
 };
 
@@ -192,12 +193,29 @@ Result<Setup> build(const v1::Params& p, const Model& model, int threads) {
   if (!out_below.ok()) return out_below.error();
   s.outlet_end = *out_end;
   s.outlet_below = *out_below;
+  // A particle the screw throws out of the open end can come back over the barrel's
+  // outside. The barrel is the inside of a cylinder, solid beyond (a half-space, so that
+  // nothing tunnels out of it): a particle landing on its outside would sit deep inside
+  // that solid and blow up. Whatever is beside or above the barrel downstream of the hopper
+  // has left the feeder and is weighed with the rest, one diameter before it could touch.
+  const double clear = g.R + g.d;
+  const std::pair<Vec3, Vec3> outside[] = {
+      {Vec3(g.L_h, cfg.domain_lo.y(), clear), cfg.domain_hi},
+      {Vec3(g.L_h, clear, cfg.domain_lo.z()), cfg.domain_hi},
+      {Vec3(g.L_h, cfg.domain_lo.y(), cfg.domain_lo.z()), Vec3(cfg.domain_hi.x(), -clear, cfg.domain_hi.z())}};
+  for (const auto& [lo, hi] : outside) {
+    auto id = y.add_deletion_region({"outlet_outside", lo, hi});
+    if (!id.ok()) return id.error();
+    s.outlet_outside.push_back(*id);
+  }
   return s;
 }
 
 double discharged_kg(const Setup& s) {
   double m = 0;
-  for (int id : {s.outlet_end, s.outlet_below}) {
+  std::vector<int> ids = {s.outlet_end, s.outlet_below};
+  ids.insert(ids.end(), s.outlet_outside.begin(), s.outlet_outside.end());
+  for (int id : ids) {
     const auto& log = s.sys->deletion_log(id);
     if (!log.empty()) m += log.back().mass;
   }
