@@ -340,6 +340,7 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
   double t_screw = fill_time, m0 = 0, next_topup = 0, next_sample = 0;
   double torque_sum = 0;
   std::int64_t torque_steps = 0;
+  double prefill_asked = 0, prefill_placed = 0;  // particles
   std::vector<Sample> samples;
   double wall_before = 0;
   bool resumed = false;
@@ -353,6 +354,8 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
     field("next_sample", next_sample);
     field("torque_sum", torque_sum);
     field("torque_steps", torque_steps);
+    field("prefill_asked", prefill_asked);
+    field("prefill_placed", prefill_placed);
   };
   auto state_json = [&](double wall_total) {
     nlohmann::json j;
@@ -393,7 +396,8 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
       bar.inner_radius = g.r_s;
       bar.z_max = level_for_area(g, prefill_n * v_p / (kPlacementSolidFraction * g.L_tot));
       Injector pre(bar, model->size, Vec3::Zero(), spec.seed() * 3 + 2);
-      pre.inject(sys, int(prefill_n), kPlacementAttempts, true);
+      prefill_asked = double(int(prefill_n));
+      prefill_placed = pre.inject(sys, int(prefill_n), kPlacementAttempts, true);
     }
     InjectionRegion hop;
     hop.lo = Vec3(0.0, -g.hw, 0.0);
@@ -550,6 +554,7 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
   add_scalar(r, "holdup_g", mean_or_nan(hold) * 1e3, "g");
   add_scalar(r, "holdup_total_g", mean_or_nan(hold_tot) * 1e3, "g");
   add_scalar(r, "holdup_drift_fraction", drift, "1");
+  add_scalar(r, "prefill_placed_fraction", prefill_asked > 0 ? prefill_placed / prefill_asked : 1.0, "1");  // 0 of 0: all
   add_scalar(r, "fill_per_pitch_g", fill_mean * 1e3, "g");
   add_scalar(r, "fill_solid_fraction", fill_solid, "1");
   add_scalar(r, "fill_degree", std::isfinite(solid) ? fill_solid / solid : std::nan(""), "1");
@@ -597,6 +602,10 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
   notes.push_back("sim_time " + fmt(p.sim_time()) + " s with the screw turning, after fill_time " + fmt(fill_time) +
                   " s at rest; barrel pre-filled to " + fmt(p.prefill_fraction()) +
                   " of its free volume (a shortcut to steady state)");
+  if (prefill_asked > 0 && prefill_placed < 0.98 * prefill_asked)
+    notes.push_back("the pre-fill placed " + fmt(prefill_placed) + " of the " + fmt(prefill_asked) +
+                    " particles prefill_fraction asks for: random placement, at solid fraction " +
+                    fmt(kPlacementSolidFraction) + ", holds no more in the barrel");
   notes.push_back("feed windows of " + fmt(p.feed_window()) + " physical s = " + fmt(window_model) +
                   " model s; steady state detected from " + fmt(steady_start) + " s after the screw started");
   notes.push_back("porosity and bulk_density_kg_m3: trough probe x in [" + fmt(probe.box.lo.x()) + ", " +
