@@ -475,7 +475,6 @@ void System::pair_rows(std::size_t row_begin, std::size_t row_end, std::size_t o
 void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::size_t own_begin,
                                std::size_t own_end, contact::PairBatch& batch) {
   using PB = contact::PairBatch;
-  constexpr std::size_t kBatchContacts = 128;  // with the longest row, the batch stays in L1
   const std::size_t cap = batch.capacity();
   const contact::InteractionParams& pp = cfg_.pp;
   contact::UniformPairLaw law;
@@ -520,11 +519,11 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
   };
   std::size_t i = row_begin;
   while (i < row_end) {
-    // (1) whole rows, while the next fits (the batch holds kBatchContacts plus the
+    // (1) whole rows, while the next fits (the batch holds kTargetContacts plus the
     // longest row, and as many rows).
     const std::size_t batch_first = i;
     std::size_t n = 0;
-    for (; i < row_end && n < kBatchContacts && i - batch_first < cap; ++i) {
+    for (; i < row_end && n < PB::kTargetContacts && i - batch_first < cap; ++i) {
       if (n + (offsets[i + 1] - offsets[i]) + 3 > cap) break;  // the row does not fit (+3: padding)
       const Vec3 xi = x[i], vi = v[i], wi = w[i];
       // Every entry's geometry is written at n and kept (n advances) only if in range: no
@@ -751,7 +750,7 @@ void System::force_phase() {
   if (batched) {
     if (pair_batches_.size() < std::size_t(t_count)) pair_batches_.resize(std::size_t(t_count));
     const std::size_t longest = pairs_.longest_row();
-    for (contact::PairBatch& b : pair_batches_) b.reserve(128 + longest + 4);
+    for (contact::PairBatch& b : pair_batches_) b.reserve(contact::PairBatch::capacity_for(longest));
   }
   std::int64_t overflow = 0;
 #pragma omp parallel num_threads(t_count) reduction(+ : overflow)

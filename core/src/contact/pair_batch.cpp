@@ -6,6 +6,8 @@
 
 #include "dem/contact/kernels.hpp"
 
+#include <cstdlib>
+
 #if defined(__x86_64__)
 #include <immintrin.h>
 #endif
@@ -133,7 +135,8 @@ DEM_AVX2 V dot3(V ax, V ay, V az, V bx, V by, V bz) { return add(add(mul(ax, bx)
 
 bool pair_batch_available() { return false; }
 
-void evaluate_pair_batch(const UniformPairLaw&, PairBatch&, std::size_t) {}
+// Never called: System takes the scalar law where pair_batch_available() is false.
+void evaluate_pair_batch(const UniformPairLaw&, PairBatch&, std::size_t) { std::abort(); }
 
 #endif
 

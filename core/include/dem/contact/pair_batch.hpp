@@ -52,6 +52,11 @@ class PairBatch {
   };
 
   static constexpr std::size_t kGroup = 4;
+  // Contacts gathered before the kernel runs (a batch also takes the longest row beyond
+  // them): with these, the batch stays in the L1 cache.
+  static constexpr std::size_t kTargetContacts = 128;
+  // Capacity that holds kTargetContacts, a row of `longest_row` entries and the padding.
+  static std::size_t capacity_for(std::size_t longest_row) { return kTargetContacts + longest_row + kGroup; }
   static constexpr std::size_t kGroupDoubles = kGroup * kFieldCount;
 
   // Room for n contacts and n rows; grows (never shrinks), so that steady runs do not
