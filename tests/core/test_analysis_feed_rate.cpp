@@ -69,6 +69,29 @@ TEST(FeedRate, RampThenNoisyConstantRate) {
   EXPECT_NEAR(res->regression_rate_g_per_s, 2.0, 3 * res->regression_std_error_g_per_s);
 }
 
+// A start-up much shorter than a window (a feeder that starts full: one slow turn) hides
+// in the first window, whose rate it lowers; the caller's earliest_start keeps it out.
+TEST(FeedRate, EarliestStartKeepsAShortStartUpOutOfTheWindows) {
+  const double rate = 2e-3;
+  const Series s = ramp_then_constant(rate, 1.0, 61.0, 0.0);  // m = rate (t - 0.5) after t = 1
+  auto hidden = measure_feed_rate(s.t, s.m);
+  ASSERT_TRUE(hidden.ok());
+  ASSERT_LT(hidden->steady_start, 1.0);  // detection sees no start-up ...
+  // ... and the first window [t_s, t_s + 5] lost rate x (1 - t_s)^2 / 2 of mass to it.
+  const double t_s = hidden->steady_start;
+  EXPECT_NEAR(hidden->windows[0].rate_g_per_s, 2.0 - 2.0 * (1 - t_s) * (1 - t_s) / 2 / 5.0, 1e-6);
+  FeedRateOptions o;
+  o.earliest_start = 1.0;
+  auto floored = measure_feed_rate(s.t, s.m, o);
+  ASSERT_TRUE(floored.ok());
+  EXPECT_NEAR(floored->steady_start, 1.0, 1e-12);
+  EXPECT_EQ(floored->window_count, 12);  // 60 s after the floor / 5 s
+  EXPECT_NEAR(floored->rate_g_per_s, 2.0, 1e-9);
+  EXPECT_NEAR(floored->std_error_g_per_s, 0.0, 1e-9);
+  o.earliest_start = std::nan("");
+  EXPECT_EQ(measure_feed_rate(s.t, s.m, o).error().field, "options.earliest_start");
+}
+
 TEST(FeedRate, ModelTimeWindow) {
   // rpm_scale 33 (seed Table 1): 5 physical seconds are 5/33 s of model time.
   constexpr double kRpmScale = 33.0;

@@ -1,9 +1,10 @@
 # Tests of the jobs library and demrun: the spec (presets, validation, hash), SHA-256,
-# the feeder's barrel shape, and each job end to end at the `test` preset.
+# the feeder's barrel shape, the particle placement, and each job end to end at the `test` preset.
 add_executable(job_tests
   test_sha256.cpp
   test_spec.cpp
   test_inlet_barrel.cpp
+  test_injector.cpp
   test_jobs_end_to_end.cpp)
 target_link_libraries(job_tests PRIVATE dem_jobs GTest::gtest GTest::gtest_main)
 target_include_directories(job_tests PRIVATE ${CMAKE_SOURCE_DIR}/core/jobs/src)

@@ -10,8 +10,8 @@
 // moves the flight surface by -c alpha with c = handedness p / 2 pi, so handedness -1).
 //
 // Phases: "filling" (fill_time, screw at rest): the barrel is pre-filled to
-// prefill_fraction of its free volume and the hopper filled, both at random and settling
-// under gravity (a shortcut to steady state; 0 starts from an empty barrel, as the lab).
+// prefill_fraction of its free volume (on a lattice, from the bottom up) and the hopper
+// filled at random, both settling under gravity (a shortcut to steady state; 0 starts from an empty barrel, as the lab).
 // "turning" (sim_time): the screw turns, the hopper is topped up at its top, particles
 // leaving the barrel end fall into the outlet box and are weighed and removed.
 // Measurements are sampled kSamplesPerWindow times per feed window and averaged over the
@@ -30,8 +30,9 @@ namespace dem::jobs::detail {
 namespace {
 
 // Packings used to size the initial placement (monodisperse spheres): random sequential
-// addition stays well below its jamming limit of about 0.38 at kPlacementSolidFraction,
-// and a poured bed settles to about kSettledSolidFraction (random loose packing 0.55-0.60).
+// addition (the hopper) stays well below its jamming limit of about 0.38 at
+// kPlacementSolidFraction, and a poured bed settles to about kSettledSolidFraction (random
+// loose packing 0.55-0.60), the count the barrel's lattice pre-fill is asked for.
 constexpr double kPlacementSolidFraction = 0.30;
 constexpr double kSettledSolidFraction = 0.57;
 constexpr int kPlacementAttempts = 30;
@@ -117,25 +118,6 @@ std::vector<geom::Triangle> hopper_triangles(const Geometry& g) {
     }
   }
   return t;
-}
-
-// Area of the disk of radius r about the axis below the height z (circular segment).
-double disk_area_below(double r, double z) {
-  if (z <= -r) return 0;
-  if (z >= r) return kPi * r * r;
-  return r * r * (kPi - std::acos(z / r)) + z * std::sqrt(r * r - z * z);
-}
-
-// Height below which the barrel's annulus (shaft excluded) has the given area.
-double level_for_area(const Geometry& g, double area) {
-  auto annulus = [&](double z) { return disk_area_below(g.R, z) - disk_area_below(g.r_s, z); };
-  if (area >= annulus(g.R)) return g.R;
-  double lo = -g.R, hi = g.R;
-  for (int it = 0; it < 60; ++it) {  // bisection: 60 halvings reach double precision
-    const double mid = 0.5 * (lo + hi);
-    (annulus(mid) < area ? lo : hi) = mid;
-  }
-  return 0.5 * (lo + hi);
 }
 
 struct Setup {
@@ -385,7 +367,8 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
     }
     resumed = true;
   } else {
-    // Fresh start: pre-fill the barrel and fill the hopper, at random, clear of the walls.
+    // Fresh start: pre-fill the barrel from the bottom up on a lattice (dense enough for
+    // the fill a running feeder keeps), and fill the hopper at random, clear of the walls.
     const double prefill_n = p.prefill_fraction() * g.free_area * g.L_tot * kSettledSolidFraction / v_p;
     if (prefill_n >= 1) {
       InjectionRegion bar;
@@ -394,10 +377,9 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
       bar.hi = Vec3(g.L_tot, 0, 0);
       bar.radius = g.R;
       bar.inner_radius = g.r_s;
-      bar.z_max = level_for_area(g, prefill_n * v_p / (kPlacementSolidFraction * g.L_tot));
       Injector pre(bar, model->size, Vec3::Zero(), spec.seed() * 3 + 2);
       prefill_asked = double(int(prefill_n));
-      prefill_placed = pre.inject(sys, int(prefill_n), kPlacementAttempts, true);
+      prefill_placed = pre.inject_lattice(sys, int(prefill_n), true);
     }
     InjectionRegion hop;
     hop.lo = Vec3(0.0, -g.hw, 0.0);
@@ -412,6 +394,15 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
   auto torque_now = [&]() {
     return -(sys.wall_load(s.screw).axial_torque + sys.wall_load(s.shaft).axial_torque +
              sys.wall_load(s.shaft_end).axial_torque);
+  };
+  auto take_sample = [&]() {
+    Sample x = measure(s, probe, p.density());
+    x.t = sys.time() - t_screw;
+    x.discharged = discharged_kg(s) - m0;
+    x.torque = torque_steps > 0 ? torque_sum / double(torque_steps) : 0.0;
+    torque_sum = 0;
+    torque_steps = 0;
+    samples.push_back(std::move(x));
   };
   guard.report(sys);
 
@@ -437,18 +428,15 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
       torque_sum += torque_now();
       ++torque_steps;
       if (sys.time() >= next_sample - 0.5 * dt) {
-        Sample x = measure(s, probe, p.density());
-        x.t = sys.time() - t_screw;
-        x.discharged = discharged_kg(s) - m0;
-        x.torque = torque_steps > 0 ? torque_sum / double(torque_steps) : 0.0;
-        torque_sum = 0;
-        torque_steps = 0;
-        samples.push_back(std::move(x));
+        take_sample();
         next_sample += sample_dt;
       }
     }
     if (Status st = guard.after_step(sys, save); !st.ok()) return st.error();
   }
+  // A last sample at the very end, so that the last whole window (which ends there) is
+  // measured, not cut short by the sampling interval.
+  if (phase == "turning" && !samples.empty() && sys.time() - t_screw > samples.back().t + 0.5 * dt) take_sample();
   guard.report(sys);
 
   // ---------------------------------------------------------------- analysis
@@ -473,6 +461,12 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
   } else {
     analysis::FeedRateOptions fo;
     fo.window = window_model;
+    // The windows start after transient_revolutions at the earliest: a start-up shorter
+    // than a window (the first turn of a barrel pre-filled to its steady fill) is too
+    // short for the detection to see and would enter the first window.
+    // (One step early: the run ends within half a step of its planned end, and the
+    // windows planned after the start-up must still fit whole.)
+    fo.earliest_start = p.transient_revolutions() / (p.rps() * p.rpm_scale()) - dt;
     auto fr = analysis::measure_feed_rate(ts, ms, fo);
     if (fr.ok()) {
       x_model = fr->rate_g_per_s;
@@ -604,8 +598,7 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
                   " of its free volume (a shortcut to steady state)");
   if (prefill_asked > 0 && prefill_placed < 0.98 * prefill_asked)
     notes.push_back("the pre-fill placed " + fmt(prefill_placed) + " of the " + fmt(prefill_asked) +
-                    " particles prefill_fraction asks for: random placement, at solid fraction " +
-                    fmt(kPlacementSolidFraction) + ", holds no more in the barrel");
+                    " particles prefill_fraction asks for: the barrel's lattice sites clear of the screw hold no more");
   notes.push_back("feed windows of " + fmt(p.feed_window()) + " physical s = " + fmt(window_model) +
                   " model s; steady state detected from " + fmt(steady_start) + " s after the screw started");
   notes.push_back("porosity and bulk_density_kg_m3: trough probe x in [" + fmt(probe.box.lo.x()) + ", " +

@@ -48,6 +48,7 @@ Result<FeedRateResult> measure_feed_rate(std::span<const double> time_s, std::sp
   if (!(options.final_fraction > 0 && options.final_fraction <= 1)) {
     return invalid_argument("options.final_fraction", "must be in (0, 1]");
   }
+  if (std::isnan(options.earliest_start)) return invalid_argument("options.earliest_start", "must not be NaN");
   if (!(options.relative_tolerance >= 0) || !(options.noise_sigmas >= 0)) {
     return invalid_argument("options.relative_tolerance", "tolerances must be >= 0");
   }
@@ -126,6 +127,7 @@ Result<FeedRateResult> measure_feed_rate(std::span<const double> time_s, std::sp
     }
     out.steady_start = window_start[first_steady];
   }
+  if (out.steady_start < options.earliest_start) out.steady_start = std::min(options.earliest_start, t_last);
 
   // Regression over the steady part.
   const size_t steady_first =

@@ -17,7 +17,9 @@
 //     term keeps a noiseless one from demanding exact equality. A slow ramp-up is
 //     detected early by at most the span over which the window-rate deficit stays below
 //     the tolerance; the bias this puts on X is at most about tolerance x (that span /
-//     steady duration) and shrinks with longer runs.
+//     steady duration) and shrinks with longer runs. A start-up shorter than about one
+//     window hides inside the first window that way; `earliest_start` (the caller's
+//     known start-up, e.g. a feeder's first revolutions) puts a floor under t_s.
 //  3. Measurement windows: consecutive, non-overlapping windows of `window` from t_s to
 //     the end (a last partial window is dropped); each window's rate is the mass fed in
 //     it (mass linearly interpolated at its ends) divided by its length. X is their mean,
@@ -47,6 +49,7 @@ struct FeedRateOptions {
   double final_fraction = 0.25;      // tail of the duration that defines the final rate
   double relative_tolerance = 0.05;
   double noise_sigmas = 3.0;
+  double earliest_start = -1e300;    // t_s is never earlier (series time unit)
 };
 
 struct FeedWindow {
