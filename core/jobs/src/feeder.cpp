@@ -11,7 +11,8 @@
 //
 // Phases: "filling" (fill_time, screw at rest): the barrel is pre-filled to
 // prefill_fraction of its free volume (on a lattice, from the bottom up) and the hopper
-// filled at random, both settling under gravity (a shortcut to steady state; 0 starts from an empty barrel, as the lab).
+// filled at random, both settling under gravity (a shortcut to steady state; 0 starts
+// from an empty barrel, as the lab).
 // "turning" (sim_time): the screw turns, the hopper is topped up at its top, particles
 // leaving the barrel end fall into the outlet box and are weighed and removed.
 // Measurements are sampled kSamplesPerWindow times per feed window and averaged over the
