@@ -54,8 +54,8 @@ TEST(LatticeInjector, FillsABoxFromTheBottomWithAHexagonalClosePacking) {
   ASSERT_EQ(p.size(), std::size_t(asked));
   const double a = (1 + Injector::kLatticeGap) * kD;
   EXPECT_NEAR(closest_pair(p), a, 1e-12);
-  // Bottom up: the highest particle sits no more than one layer above the lowest
-  // unfilled level, i.e. the filled height holds the count at close packing.
+  // The filled height (its top layer): the bulk below it is checked for the 12 kissing
+  // neighbours, and the solid fraction is taken over it.
   double z_top = 0;
   for (std::size_t i = 0; i < p.size(); ++i) z_top = std::max(z_top, p.x[i].z());
   int bulk = 0, twelve = 0;
