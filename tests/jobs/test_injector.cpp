@@ -136,7 +136,9 @@ TEST(LatticeInjector, StaysInsideTheAnnulusAndClearOfWallsAndBeatsRandomPlacemen
     bool filled = false;
     for (std::size_t k = 0; k < 50; ++k) filled |= (part->particles().x[k] - x).norm() < 1e-12;
     // Every site below the highest one filled is filled; the top layer may be partial.
-    if (x.z() < z_filled - 1e-12) EXPECT_TRUE(filled) << "site left empty below the fill at z = " << x.z();
+    if (x.z() < z_filled - 1e-12) {
+      EXPECT_TRUE(filled) << "site left empty below the fill at z = " << x.z();
+    }
   }
   EXPECT_GE(at_or_below, 50);
 }
