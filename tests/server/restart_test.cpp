@@ -34,7 +34,11 @@ std::vector<int64_t> query_ints(const std::string& db_path, const char* sql) {
 TEST(Restart, KillNineMidSweepThenEveryJobEndsExactlyOnce) {
   TempDir dir;
   const std::string log = dir.file("demd.log");
-  auto first = std::make_unique<DemdProcess>(DEMD_FAKE_PATH, demd_args(dir), log);
+  // Fake jobs of 0.6 simulated s at 2 wall s each: 1.2 s per job, so a job seen part-way
+  // (below) is still running when the kill lands, however late a loaded machine polls.
+  std::vector<std::string> args = demd_args(dir);
+  args.insert(args.end(), {"--fake-wall-per-sim-second", "2"});
+  auto first = std::make_unique<DemdProcess>(DEMD_FAKE_PATH, args, log);
   const int port = first->wait_for_port(std::chrono::milliseconds(10000));
   ASSERT_NE(port, 0) << read_all(log);
   auto stub = make_stub("127.0.0.1:" + std::to_string(port));
@@ -50,7 +54,9 @@ TEST(Restart, KillNineMidSweepThenEveryJobEndsExactlyOnce) {
   ASSERT_TRUE(stub->SubmitSweep(&ctx, req, &resp).ok());
   const int64_t sid = resp.sweep().id();
 
-  // Kill once some jobs have finished and others are part-way.
+  // Kill once some jobs have finished and others are part-way. The part-way job must be
+  // early in its run (fraction 0.2-0.6): one seen at 0.95 could finish before the kill,
+  // and with it the checkpoint the restart is meant to resume from.
   ASSERT_TRUE(wait_until(
       [&] {
         const auto s = get_sweep(*stub, sid);
@@ -67,14 +73,14 @@ TEST(Restart, KillNineMidSweepThenEveryJobEndsExactlyOnce) {
         v1::ListJobsResponse out;
         if (!stub->ListJobs(&c, lr, &out).ok()) return false;
         for (const auto& j : out.jobs())
-          if (j.progress().fraction() > 0.2) return true;
+          if (j.progress().fraction() > 0.2 && j.progress().fraction() < 0.6) return true;
         return false;
       },
       seconds(5)));
   first->kill9();
   const size_t lines_before = count_lines(log);
 
-  auto second = std::make_unique<DemdProcess>(DEMD_FAKE_PATH, demd_args(dir), log);
+  auto second = std::make_unique<DemdProcess>(DEMD_FAKE_PATH, args, log);
   const int port2 = second->wait_for_port(std::chrono::milliseconds(10000), lines_before);
   ASSERT_NE(port2, 0) << read_all(log);
   auto stub2 = make_stub("127.0.0.1:" + std::to_string(port2));
