@@ -8,7 +8,11 @@
 #
 # Environment: CORE_BENCH (path of core_bench; default build/core/core_bench, built if
 # needed), LIGGGHTS (default liggghts), MPIRUN (default mpirun), MPIRUN_FLAGS (extra flags),
-# SETTLE_RANKS (MPI ranks used to build the bed once; default 2).
+# SETTLE_RANKS (MPI ranks used to build the bed once; default 2), PIN_CPU (the CPU both
+# one-core runs are pinned to; default the last one). The one-core runs are pinned to the
+# same CPU because the cores of a shared virtual machine need not be equally fast (on the
+# 2-core machines this project uses, one ran core_bench 20-25 % slower than the other on
+# 2026-12-17), and Open MPI would otherwise bind a single rank to the first core.
 # Exit status 3: core_bench was asked for but could not be built or run (no number faked).
 set -euo pipefail
 
@@ -28,6 +32,9 @@ DO_INSTALL=1
 LIGGGHTS=${LIGGGHTS:-liggghts}
 MPIRUN=${MPIRUN:-mpirun}
 SETTLE_RANKS=${SETTLE_RANKS:-2}
+PIN_CPU=${PIN_CPU:-$(( $(nproc) - 1 ))}
+# pin_for CORES: "taskset -c PIN_CPU" for a one-core run (nothing if taskset is missing)
+pin_for() { if [[ $1 == 1 ]] && command -v taskset >/dev/null; then echo "taskset -c $PIN_CPU"; fi; }
 # Docker-like containers forbid the cross-memory attach Open MPI uses by default.
 export OMPI_MCA_btl_vader_single_copy_mechanism=${OMPI_MCA_btl_vader_single_copy_mechanism:-none}
 
@@ -99,8 +106,11 @@ deck_hash() { cat "$DECKS/bed_settle.lmp" "$DECKS/materials.lmp" "$DECKS/box_wal
 
 lig() { # lig RANKS LOG ARGS... : run LIGGGHTS on RANKS MPI ranks from $WORK/decks
   local np=$1 log=$2; shift 2
+  local pin bind=""
+  pin=$(pin_for "$np")
+  [[ -n $pin ]] && bind="--bind-to none"  # keep the taskset mask
   # shellcheck disable=SC2086
-  (cd "$WORK/decks" && "$MPIRUN" --allow-run-as-root -np "$np" ${MPIRUN_FLAGS:-} \
+  (cd "$WORK/decks" && $pin "$MPIRUN" --allow-run-as-root -np "$np" $bind ${MPIRUN_FLAGS:-} \
       "$LIGGGHTS" -echo none -log "$log" "$@") >"$log.screen" 2>&1
 }
 
@@ -144,7 +154,10 @@ ours_rate() { # ours_rate N THREADS
   grep -q -- '--warmup' <<< "$CORE_BENCH_HELP" && args+=(--warmup "$WARMUP")
   grep -q -- '--cache' <<< "$CORE_BENCH_HELP" \
     && args+=(--cache "$WORK/core_bed_N${n}_$(cksum < "$CORE_BENCH" | cut -d' ' -f1).chk")
-  if ! OMP_NUM_THREADS=$t "$CORE_BENCH" "${args[@]}" >"$log" 2>&1; then
+  local pin
+  pin=$(pin_for "$t")
+  # shellcheck disable=SC2086
+  if ! OMP_NUM_THREADS=$t $pin "$CORE_BENCH" "${args[@]}" >"$log" 2>&1; then
     echo "   core_bench failed (log: $log)" >&2; echo "n/a"; return
   fi
   local v
@@ -187,7 +200,7 @@ for n in "${SIZES[@]}"; do
 done
 
 {
-  echo "# vs_liggghts $STAMP on $(hostname) ($(nproc) cores): timed $STEPS steps after $WARMUP warm-up"
+  echo "# vs_liggghts $STAMP on $(hostname) ($(nproc) cores): timed $STEPS steps after $WARMUP warm-up; one-core runs pinned to CPU $PIN_CPU"
   echo "# particle-steps/s; ratio = ours / LIGGGHTS (above 1: ours is faster); cores = MPI ranks / OpenMP threads"
   printf '%8s %6s %16s %16s %8s\n' N cores LIGGGHTS ours ratio
   printf '%s\n' "${rows[@]}"

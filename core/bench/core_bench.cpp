@@ -138,16 +138,28 @@ int main(int argc, char** argv) {
   }
   if (Status st = sys.run(warmup); !st.ok()) return fail(st);
   const auto before = sys.stats();
+  const StepTimes times_before = sys.step_times();
   const auto t0 = clock::now();
   if (Status st = sys.run(steps); !st.ok()) return fail(st);
   const double wall = std::chrono::duration<double>(clock::now() - t0).count();
   const auto after = sys.stats();
+  const StepTimes times_after = sys.step_times();
   const double ps = after.particle_steps - before.particle_steps;
   double zmax = 0;
   for (std::size_t i = 0; i < sys.particles().size(); ++i) zmax = std::max(zmax, sys.particles().x[i].z());
   std::printf("n=%zu contacts=%zu rebuilds=%lld bed_top=%.4f m kinetic_energy=%.3e J\n", sys.live_particles(),
               sys.contact_count(), (long long)(after.rebuilds - before.rebuilds), zmax, sys.kinetic_energy());
   std::printf("timed %ld steps in %.3f s wall\n", steps, wall);
+  // Where the time went (System's own clocks; busy and wait are summed over the threads).
+  const StepTimes& a = times_after;
+  const StepTimes& b = times_before;
+  const double us = 1e6 / double(steps);
+  std::printf(
+      "per step (us): integrate %.1f, bookkeeping %.1f, force phase %.1f; threads' sum: pair rows %.1f, "
+      "barrier wait %.1f, walls %.1f, end wait %.1f\n",
+      (a.integrate - b.integrate) * us, (a.bookkeeping - b.bookkeeping) * us, (a.force - b.force) * us,
+      (a.rows_busy - b.rows_busy) * us, (a.barrier_wait - b.barrier_wait) * us, (a.walls_busy - b.walls_busy) * us,
+      (a.end_wait - b.end_wait) * us);
   std::printf("particle_steps_per_s=%.4e threads=%d n=%zu\n", ps / wall, threads, sys.live_particles());
   return 0;
 }

@@ -224,7 +224,12 @@ void System::rebuild_lists() {
   const std::size_t n_before = p_.size();
   p_.apply_permutation(order);
   {
-    std::vector<WallContactSlot> slots(order.size() * kWallSlots);
+    // Into a kept buffer: the slots are the largest per-particle array (6 x 72 bytes), and
+    // a fresh one at every rebuild was page-faulted in anew (47 MB at 108 000 particles,
+    // every 40 steps in the paper-scale feeder, which spent a tenth of its CPU time in
+    // the kernel, with 118 million page faults).
+    std::vector<WallContactSlot>& slots = wall_slots_scratch_;
+    slots.resize(order.size() * kWallSlots);
     for (std::size_t a = 0; a < order.size(); ++a)
       for (int s = 0; s < kWallSlots; ++s) slots[a * kWallSlots + s] = wall_slots_[order[a] * kWallSlots + s];
     wall_slots_.swap(slots);
@@ -628,10 +633,13 @@ void System::complete_shared_forces(std::size_t begin, std::size_t end, int team
   }
 }
 
-// Wall w's forces on its candidates [k_begin, k_end); returns how many contacts found no
-// free history slot.
+// Wall w's forces on those of its candidates [k_begin, k_end) (particles of a thread's
+// run starting at run_begin) whose pair forces are complete when the thread's rows are
+// (complete_ones), or on the others, once their slots are added; returns how many
+// contacts found no free history slot.
 template <class Shape, RollingModel kRoll, bool kBridge>
-std::int64_t System::wall_candidates(std::size_t w, const Shape& shape, std::size_t k_begin, std::size_t k_end) {
+std::int64_t System::wall_candidates(std::size_t w, const Shape& shape, std::size_t k_begin, std::size_t k_end,
+                                     std::size_t run_begin, bool complete_ones) {
   const Wall& wall = walls_[w];
   const contact::InteractionParams& pw = cfg_.pw;
   const double dt = cfg_.dt;
@@ -651,8 +659,10 @@ std::int64_t System::wall_candidates(std::size_t w, const Shape& shape, std::siz
   const std::int64_t step = stats_.steps;
   const std::int64_t key_base = std::int64_t(w) << 24;
   std::int64_t overflow = 0;
+  const std::uint32_t* first_row = pairs_.first_row.data();
   for (std::size_t k = k_begin; k < k_end; ++k) {
     const std::size_t i = cand[k];
+    if ((first_row[i] >= run_begin) != complete_ones) continue;
     WallLoad load;
     const double room = list.clearance[k] - surface_travel;
     if (p_.inv_mass[i] == 0 || (room > 0 && (p_.x[i] - list.x_build[k]).squaredNorm() < room * room)) {
@@ -717,31 +727,30 @@ std::int64_t System::wall_candidates(std::size_t w, const Shape& shape, std::siz
   return overflow;
 }
 
-// The force phase runs in one parallel region with one barrier. Before it, each thread
-// computes the pair rows of one contiguous run of particles; after it (all rows done),
-// each gathers the partners' shares for another run and adds, wall by wall, the forces
-// on the candidates among them. Every particle's force is summed in one order (its pair
-// row, the partners' shares, gravity, the walls in turn) whatever the runs, so results
-// do not depend on where they are split, and each thread stays in its own particles (and
-// cache). Each half has its own split, moved after every step so that the threads take
-// equally long (dem/thread_split.hpp): the costly particles (in contact with the
-// screw, under the bed) cluster in index order, and even shares of rows and of each
-// wall's candidates left one thread waiting for the other at every loop's end; the pair
-// rows and the walls are costly in different places, hence two splits. (Dealing the wall
-// candidates out in small chunks instead spread each particle over both caches and ran
-// 35 % slower.)
+// The force phase runs in one parallel region with one barrier. Each thread takes one
+// contiguous run of particles: it computes their pair rows, then, still before the
+// barrier, the walls' forces on those of them whose pair forces are already complete
+// (every row naming them lies in the run: all but a band at the run's start). After the
+// barrier it adds the slots of that band (the shares from the previous run's rows) and
+// the band's walls. Every particle's force is summed in one order (its pair row, the
+// partners' shares, gravity, the walls in turn) whatever the runs, so results do not
+// depend on where they are split, and each particle stays with one thread (and cache)
+// through the whole step. The split moves after every step so that the threads reach the
+// barrier together (dem/thread_split.hpp): the costly particles (in contact with the
+// screw, under the bed) cluster in index order. (Dealing the wall candidates out in small
+// chunks instead spread each particle over both caches and ran 35 % slower; a second
+// split for the walls, after the barrier, left each thread waiting twice a step.)
 template <RollingModel kRoll, bool kBridge, bool kUniform>
 void System::force_phase() {
   const std::size_t n = p_.size();
   const int t_count = threads();
   if (pair_split_.parts() != t_count) {
-    // First split: equal shares of the pair list's entries, for both halves.
+    // First split: equal shares of the pair list's entries.
     std::vector<double> bounds(std::size_t(t_count) + 1, 1.0);
     bounds[0] = 0.0;
     for (int t = 1; t < t_count; ++t)
       bounds[std::size_t(t)] = n > 0 ? double(pairs_.row_range(t, t_count).first) / double(n) : 0.0;
     pair_split_.reset(bounds);
-    wall_split_.reset(bounds);
   }
   // The batch kernel computes the common model only; its batches are sized here, outside
   // the parallel region, so that no step allocates once the lists have settled.
@@ -753,41 +762,58 @@ void System::force_phase() {
     for (contact::PairBatch& b : pair_batches_) b.reserve(contact::PairBatch::capacity_for(longest));
   }
   std::int64_t overflow = 0;
-#pragma omp parallel num_threads(t_count) reduction(+ : overflow)
+  if (thread_done_.size() < std::size_t(t_count)) thread_done_.resize(std::size_t(t_count));
+  double rows_busy = 0, barrier_wait = 0, walls_busy = 0;
+  const double phase_start = omp_get_wtime();
+#pragma omp parallel num_threads(t_count) reduction(+ : overflow, rows_busy, barrier_wait, walls_busy)
   {
     const int t = omp_get_thread_num(), team = omp_get_num_threads();
     const double start = omp_get_wtime();
-    {
-      // The partners' shares are summed into the forces of this thread's particles as
-      // its rows go, from zero.
-      const auto [row_begin, row_end] = pair_split_.range(t, team, n);
-      for (std::size_t i = row_begin; i < row_end; ++i) {
-        p_.f[i].setZero();
-        p_.t[i].setZero();
-      }
-      if (batched)
-        pair_rows_batched(row_begin, row_end, row_begin, row_end, pair_batches_[std::size_t(t)]);
-      else
-        pair_rows<kRoll, kBridge, kUniform>(row_begin, row_end, row_begin, row_end);
+    const auto [run_begin, run_end] = pair_split_.range(t, team, n);
+    // The partners' shares are summed into the forces of this thread's particles as its
+    // rows go, from zero.
+    for (std::size_t i = run_begin; i < run_end; ++i) {
+      p_.f[i].setZero();
+      p_.t[i].setZero();
     }
+    if (batched)
+      pair_rows_batched(run_begin, run_end, run_begin, run_end, pair_batches_[std::size_t(t)]);
+    else
+      pair_rows<kRoll, kBridge, kUniform>(run_begin, run_end, run_begin, run_end);
     const double rows_done = omp_get_wtime();
+    auto walls_of_run = [&](bool complete_ones) {
+      for (std::size_t w = 0; w < walls_.size(); ++w) {
+        const std::vector<std::uint32_t>& cand = wall_lists_[w].particle;  // ascending
+        const auto k_begin = std::size_t(std::lower_bound(cand.begin(), cand.end(), run_begin) - cand.begin());
+        const auto k_end = std::size_t(std::lower_bound(cand.begin(), cand.end(), run_end) - cand.begin());
+        std::visit(
+            [&](const auto& shape) {
+              overflow += wall_candidates<std::decay_t<decltype(shape)>, kRoll, kBridge>(w, shape, k_begin, k_end,
+                                                                                         run_begin, complete_ones);
+            },
+            walls_[w].shape);
+      }
+    };
+    walls_of_run(true);
+    const double ready = omp_get_wtime();
 #pragma omp barrier
     const double resumed = omp_get_wtime();
-    const auto [row_begin, row_end] = wall_split_.range(t, team, n);
-    complete_shared_forces(row_begin, row_end, team);
-    for (std::size_t w = 0; w < walls_.size(); ++w) {
-      const std::vector<std::uint32_t>& cand = wall_lists_[w].particle;  // ascending
-      const std::size_t k_begin = std::size_t(std::lower_bound(cand.begin(), cand.end(), row_begin) - cand.begin());
-      const std::size_t k_end = std::size_t(std::lower_bound(cand.begin(), cand.end(), row_end) - cand.begin());
-      std::visit(
-          [&](const auto& shape) {
-            overflow += wall_candidates<std::decay_t<decltype(shape)>, kRoll, kBridge>(w, shape, k_begin, k_end);
-          },
-          walls_[w].shape);
-    }
-    pair_split_.record(t, rows_done - start);
-    wall_split_.record(t, omp_get_wtime() - resumed);
+    complete_shared_forces(run_begin, run_end, team);
+    walls_of_run(false);
+    const double walls_done = omp_get_wtime();
+    pair_split_.record(t, ready - start);
+    rows_busy += rows_done - start;
+    walls_busy += (ready - rows_done) + (walls_done - resumed);
+    barrier_wait += resumed - ready;
+    thread_done_[std::size_t(t)] = walls_done;
   }
+  const double phase_end = omp_get_wtime();
+  StepTimes& times = times_;
+  times.force += phase_end - phase_start;
+  times.rows_busy += rows_busy;
+  times.barrier_wait += barrier_wait;
+  times.walls_busy += walls_busy;
+  for (int t = 0; t < t_count; ++t) times.end_wait += phase_end - thread_done_[std::size_t(t)];
   stats_.wall_history_overflows += overflow;
   for (std::size_t w = 0; w < walls_.size(); ++w) {
     WallLoad total;
@@ -799,7 +825,12 @@ void System::force_phase() {
     wall_loads_[w] = total;
   }
   pair_split_.rebalance();
-  wall_split_.rebalance();
+}
+
+std::pair<std::size_t, std::size_t> System::integration_run(int t, int team, std::size_t n) const {
+  if (pair_split_.parts() == team) return pair_split_.range(t, team, n);
+  const std::size_t share = (n + std::size_t(team) - 1) / std::size_t(team);  // before the first force phase
+  return {std::min(n, std::size_t(t) * share), std::min(n, std::size_t(t + 1) * share)};
 }
 
 void System::compute_forces() {
@@ -937,22 +968,27 @@ Status System::step() {
   int any_flag = 0;
   const Vec3 dlo = cfg_.domain_lo, dhi = cfg_.domain_hi;
   const double h = 0.5 * dt;
-#pragma omp parallel for num_threads(threads()) schedule(static) reduction(max : max_disp2) reduction(| : any_flag)
-  for (std::size_t i = 0; i < n0; ++i) {
-    p_.v[i] += (h * p_.inv_mass[i]) * p_.f[i];
-    p_.w[i] += (h * p_.inv_inertia[i]) * p_.t[i];
-    p_.x[i] += dt * p_.v[i];
-    flags_[i] = 0;
-    if (p_.inv_mass[i] == 0) continue;
-    const Vec3& x = p_.x[i];
-    std::uint8_t flag = 0;
-    for (std::size_t d = 0; d < deletions_.size() && !flag; ++d)
-      if (inside(x, deletions_[d].lo, deletions_[d].hi)) flag = std::uint8_t(1 + d);
-    if (!flag && !inside(x, dlo, dhi)) flag = 255;  // also catches NaN
-    flags_[i] = flag;
-    any_flag |= flag != 0;
-    max_disp2 = std::max(max_disp2, (x - x_at_build_[i]).squaredNorm());
+  const double step_start = omp_get_wtime();
+#pragma omp parallel num_threads(threads()) reduction(max : max_disp2) reduction(| : any_flag)
+  {
+    const auto [run_begin, run_end] = integration_run(omp_get_thread_num(), omp_get_num_threads(), n0);
+    for (std::size_t i = run_begin; i < run_end; ++i) {
+      p_.v[i] += (h * p_.inv_mass[i]) * p_.f[i];
+      p_.w[i] += (h * p_.inv_inertia[i]) * p_.t[i];
+      p_.x[i] += dt * p_.v[i];
+      flags_[i] = 0;
+      if (p_.inv_mass[i] == 0) continue;
+      const Vec3& x = p_.x[i];
+      std::uint8_t flag = 0;
+      for (std::size_t d = 0; d < deletions_.size() && !flag; ++d)
+        if (inside(x, deletions_[d].lo, deletions_[d].hi)) flag = std::uint8_t(1 + d);
+      if (!flag && !inside(x, dlo, dhi)) flag = 255;  // also catches NaN
+      flags_[i] = flag;
+      any_flag |= flag != 0;
+      max_disp2 = std::max(max_disp2, (x - x_at_build_[i]).squaredNorm());
+    }
   }
+  const double drifted = omp_get_wtime();
   for (std::size_t w = 0; w < walls_.size(); ++w) wall_angle_[w] += walls_[w].motion.angular_velocity * dt;
   time_ += dt;
   ++stats_.steps;
@@ -1010,19 +1046,27 @@ Status System::step() {
   }
 
   // 4. forces
+  const double forces_start = omp_get_wtime();
   compute_forces();
 
   // 5. kick and blow-up guard
+  const double kick_start = omp_get_wtime();
   const std::size_t n = p_.size();
   const double vmax2 = cfg_.max_speed * cfg_.max_speed;
   std::int64_t bad = std::int64_t(n);
-#pragma omp parallel for num_threads(threads()) schedule(static) reduction(min : bad)
-  for (std::size_t i = 0; i < n; ++i) {
-    p_.v[i] += (h * p_.inv_mass[i]) * p_.f[i];
-    p_.w[i] += (h * p_.inv_inertia[i]) * p_.t[i];
-    const double v2 = p_.v[i].squaredNorm();
-    if (!(v2 <= vmax2) || !p_.w[i].allFinite()) bad = std::min(bad, std::int64_t(i));
+#pragma omp parallel num_threads(threads()) reduction(min : bad)
+  {
+    const auto [run_begin, run_end] = integration_run(omp_get_thread_num(), omp_get_num_threads(), n);
+    for (std::size_t i = run_begin; i < run_end; ++i) {
+      p_.v[i] += (h * p_.inv_mass[i]) * p_.f[i];
+      p_.w[i] += (h * p_.inv_inertia[i]) * p_.t[i];
+      const double v2 = p_.v[i].squaredNorm();
+      if (!(v2 <= vmax2) || !p_.w[i].allFinite()) bad = std::min(bad, std::int64_t(i));
+    }
   }
+  const double step_end = omp_get_wtime();
+  times_.integrate += (drifted - step_start) + (step_end - kick_start);
+  times_.bookkeeping += forces_start - drifted;
   stats_.particle_steps += double(live_particles());
   if (bad < std::int64_t(n)) {
     const std::size_t i = std::size_t(bad);

@@ -25,7 +25,8 @@ void ThreadSplit::rebalance() {
   double total = 0;
   for (double s : seconds_) total += s;
   if (!(total > 0)) return;
-  std::vector<double> next(bounds_.size());
+  std::vector<double>& next = next_;  // kept: no allocation per step
+  next.resize(bounds_.size());
   next.front() = 0.0;
   next.back() = 1.0;
   std::size_t p = 0;

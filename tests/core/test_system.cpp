@@ -171,6 +171,26 @@ TEST(Determinism, SameInputGivesTheSameTrajectoryAtOneAndAtTwoThreads) {
   EXPECT_EQ(a->particles().w, b->particles().w);
 }
 
+// The step's time accounting (core_bench prints it): each thread's share of the force
+// phase is its busy and waiting time from its start to the phase's end, so the shares
+// summed over the threads cannot exceed threads x the phase's wall time, and on one
+// thread (no fork to wait for) they are nearly all of it. (Its "waits" are then the cost
+// of the barrier and the region's end, about a microsecond each.)
+TEST(StepTimes, ThreadSharesAddUpToTheForcePhase) {
+  for (int threads : {1, 2}) {
+    auto sys = gas(threads, 0.5, 0.4, 300, 0.05);
+    ASSERT_TRUE(sys->run(2000).ok());
+    const StepTimes& t = sys->step_times();
+    const double shares = t.rows_busy + t.barrier_wait + t.walls_busy + t.end_wait;
+    EXPECT_GT(t.force, 0) << threads;
+    EXPECT_GT(t.rows_busy, 0) << threads;
+    EXPECT_GT(t.walls_busy, 0) << threads;
+    EXPECT_GT(t.integrate, 0) << threads;
+    EXPECT_LE(shares, threads * t.force * (1 + 1e-9)) << threads;
+    if (threads == 1) EXPECT_GT(shares, 0.9 * t.force);
+  }
+}
+
 namespace {
 // A small, busy set-up: insertion into a box over a turning screw-like paddle (a rotating
 // tilted plane is enough to stir) with an outlet, so that the checkpoint has history,
@@ -401,7 +421,9 @@ TEST(Removal, RemoveInBoxTakesExactlyTheParticlesInsideAndTheRunGoesOn) {
   ASSERT_TRUE(sys->run(100).ok());
   EXPECT_EQ(sys->live_particles(), 5u);
   for (std::size_t i = 0; i < sys->particles().size(); ++i)
-    if (sys->particles().inv_mass[i] > 0) EXPECT_LT(sys->particles().x[i].z(), 0.0);
+    if (sys->particles().inv_mass[i] > 0) {
+      EXPECT_LT(sys->particles().x[i].z(), 0.0);
+    }
   EXPECT_EQ(sys->remove_in_box(Vec3(-0.01, -0.01, 0.0), Vec3(0.01, 0.01, 0.02)).first, 0u);
 }
 

@@ -117,6 +117,21 @@ struct SystemStats {
   double particle_steps = 0;
 };
 
+// Where the wall-clock time of the steps went (seconds, summed over steps). The "busy"
+// and "wait" entries are summed over the threads: wait is a thread's time between
+// finishing its part and the slowest thread finishing (at the force phase's barrier,
+// and at its end). For benchmarks: not part of the state (not in checkpoints), and no
+// result depends on it.
+struct StepTimes {
+  double integrate = 0;     // both half kicks and the drift
+  double bookkeeping = 0;   // outlets, counters, insertion, list checks and rebuilds
+  double force = 0;         // the force phase
+  double rows_busy = 0;     // pair rows
+  double barrier_wait = 0;  // after the pair rows
+  double walls_busy = 0;    // partners' shares, gravity, walls
+  double end_wait = 0;      // after the walls
+};
+
 class System {
  public:
   static Result<std::unique_ptr<System>> create(const SystemConfig& config);
@@ -155,6 +170,7 @@ class System {
   std::int64_t step_count() const { return stats_.steps; }
   const SystemConfig& config() const { return cfg_; }
   const SystemStats& stats() const { return stats_; }
+  const StepTimes& step_times() const { return times_; }
   std::size_t live_particles() const;
   std::size_t contact_count() const;  // pair contacts with force last step
 
@@ -230,7 +246,8 @@ class System {
   }
   void complete_shared_forces(std::size_t begin, std::size_t end, int team);
   template <class Shape, contact::RollingModel kRoll, bool kBridge>
-  std::int64_t wall_candidates(std::size_t w, const Shape& shape, std::size_t k_begin, std::size_t k_end);
+  std::int64_t wall_candidates(std::size_t w, const Shape& shape, std::size_t k_begin, std::size_t k_end,
+                               std::size_t run_begin, bool complete_ones);
   void insert_particles();
   void remove_particle(std::size_t i);
   double wall_surface_travel_bound(std::size_t w) const;
@@ -282,10 +299,16 @@ class System {
   WallList carry_list_scratch_;                  // the list being carried over
   std::vector<WallLoad> wall_loads_;
   // How the two halves of the force phase split the particles among the threads.
-  ThreadSplit pair_split_;  // pair rows
-  ThreadSplit wall_split_;  // partners' shares, gravity, walls
+  ThreadSplit pair_split_;  // each thread's run: its pair rows, its particles' walls
   std::vector<contact::PairBatch> pair_batches_;  // per thread, for pair_rows_batched
+  std::vector<double> thread_done_;               // per thread: when its force phase ended
+  // Thread t's run of particles in the integration passes: its pair rows' run, so that
+  // a particle's state stays in the cache of the core that computes its rows (the static
+  // even split of a parallel for moved every particle between the two at the
+  // boundary, each step, in each direction).
+  std::pair<std::size_t, std::size_t> integration_run(int t, int team, std::size_t n) const;
   std::vector<WallContactSlot> wall_slots_;  // kWallSlots per particle
+  std::vector<WallContactSlot> wall_slots_scratch_;  // rebuild_lists() reorders into it
   std::vector<std::vector<WallLoad>> wall_load_parts_;  // per candidate, summed in order
 
   std::vector<Inserter> inserters_;
@@ -297,6 +320,7 @@ class System {
 
   double time_ = 0;
   SystemStats stats_;
+  StepTimes times_;
   std::int64_t parked_ = 0;  // removed particles awaiting compaction
   std::int64_t next_id_ = 0;
 };

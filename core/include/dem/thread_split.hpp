@@ -30,6 +30,7 @@ class ThreadSplit {
  private:
   std::vector<double> bounds_;
   std::vector<double> seconds_;
+  std::vector<double> next_;  // scratch for rebalance()
 };
 
 }  // namespace dem
