@@ -738,8 +738,9 @@ std::int64_t System::wall_candidates(std::size_t w, const Shape& shape, std::siz
 // through the whole step. The split moves after every step so that the threads reach the
 // barrier together (dem/thread_split.hpp): the costly particles (in contact with the
 // screw, under the bed) cluster in index order. (Dealing the wall candidates out in small
-// chunks instead spread each particle over both caches and ran 35 % slower; a second
-// split for the walls, after the barrier, left each thread waiting twice a step.)
+// chunks instead spread each particle over both caches and ran 35 % slower. A second
+// split for the walls, after the barrier, as before, moved the particles between the two
+// bounds to the other core in mid-step; dropping it gained 0-3 % on two threads.)
 template <RollingModel kRoll, bool kBridge, bool kUniform>
 void System::force_phase() {
   const std::size_t n = p_.size();
