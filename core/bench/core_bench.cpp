@@ -151,7 +151,7 @@ int main(int argc, char** argv) {
               sys.contact_count(), (long long)(after.rebuilds - before.rebuilds), zmax, sys.kinetic_energy());
   std::printf("timed %ld steps in %.3f s wall\n", steps, wall);
   // Where the time went (System's own clocks; busy and wait are summed over the threads).
-  const StepTimes& a = times_after;
+  const StepTimes& a = times_after;  // short names: the line below is long enough
   const StepTimes& b = times_before;
   const double us = 1e6 / double(steps);
   std::printf(

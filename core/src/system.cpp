@@ -799,8 +799,10 @@ void System::force_phase() {
     const double ready = omp_get_wtime();
 #pragma omp barrier
     const double resumed = omp_get_wtime();
-    complete_shared_forces(run_begin, run_end, team);
-    walls_of_run(false);
+    if (run_begin > 0) {  // the first run has no band: every row naming its particles is its own
+      complete_shared_forces(run_begin, run_end, team);
+      walls_of_run(false);
+    }
     const double walls_done = omp_get_wtime();
     pair_split_.record(t, ready - start);
     rows_busy += rows_done - start;
@@ -809,12 +811,11 @@ void System::force_phase() {
     thread_done_[std::size_t(t)] = walls_done;
   }
   const double phase_end = omp_get_wtime();
-  StepTimes& times = times_;
-  times.force += phase_end - phase_start;
-  times.rows_busy += rows_busy;
-  times.barrier_wait += barrier_wait;
-  times.walls_busy += walls_busy;
-  for (int t = 0; t < t_count; ++t) times.end_wait += phase_end - thread_done_[std::size_t(t)];
+  times_.force += phase_end - phase_start;
+  times_.rows_busy += rows_busy;
+  times_.barrier_wait += barrier_wait;
+  times_.walls_busy += walls_busy;
+  for (int t = 0; t < t_count; ++t) times_.end_wait += phase_end - thread_done_[std::size_t(t)];
   stats_.wall_history_overflows += overflow;
   for (std::size_t w = 0; w < walls_.size(); ++w) {
     WallLoad total;
@@ -826,12 +827,6 @@ void System::force_phase() {
     wall_loads_[w] = total;
   }
   pair_split_.rebalance();
-}
-
-std::pair<std::size_t, std::size_t> System::integration_run(int t, int team, std::size_t n) const {
-  if (pair_split_.parts() == team) return pair_split_.range(t, team, n);
-  const std::size_t share = (n + std::size_t(team) - 1) / std::size_t(team);  // before the first force phase
-  return {std::min(n, std::size_t(t) * share), std::min(n, std::size_t(t + 1) * share)};
 }
 
 void System::compute_forces() {
@@ -972,7 +967,12 @@ Status System::step() {
   const double step_start = omp_get_wtime();
 #pragma omp parallel num_threads(threads()) reduction(max : max_disp2) reduction(| : any_flag)
   {
-    const auto [run_begin, run_end] = integration_run(omp_get_thread_num(), omp_get_num_threads(), n0);
+    // Each thread takes its force phase's run, so that a particle's state stays in the
+    // cache of the core that computes its forces; OpenMP's even halves moved the
+    // particles between the two bounds to the other core and back every step. (Before
+    // any force phase has set the split, e.g. just after a checkpoint load, thread 0
+    // takes all.)
+    const auto [run_begin, run_end] = pair_split_.range(omp_get_thread_num(), omp_get_num_threads(), n0);
     for (std::size_t i = run_begin; i < run_end; ++i) {
       p_.v[i] += (h * p_.inv_mass[i]) * p_.f[i];
       p_.w[i] += (h * p_.inv_inertia[i]) * p_.t[i];
@@ -1057,7 +1057,7 @@ Status System::step() {
   std::int64_t bad = std::int64_t(n);
 #pragma omp parallel num_threads(threads()) reduction(min : bad)
   {
-    const auto [run_begin, run_end] = integration_run(omp_get_thread_num(), omp_get_num_threads(), n);
+    const auto [run_begin, run_end] = pair_split_.range(omp_get_thread_num(), omp_get_num_threads(), n);
     for (std::size_t i = run_begin; i < run_end; ++i) {
       p_.v[i] += (h * p_.inv_mass[i]) * p_.f[i];
       p_.w[i] += (h * p_.inv_inertia[i]) * p_.t[i];

@@ -146,7 +146,9 @@ bool hangs(double pull_ratio, bool pair) {
   auto overlap = [](double f) { return std::max(f / kK, 1e-12); };
   const double d_w = overlap(c.pw.adhesion_force - (pair ? 2 : 1) * pull);
   EXPECT_TRUE(sys->add_particle(Vec3(0, 0, -kR + d_w), Vec3::Zero(), kR).ok());
-  if (pair) EXPECT_TRUE(sys->add_particle(Vec3(0, 0, -3 * kR + d_w + overlap(f_adh - pull)), Vec3::Zero(), kR).ok());
+  if (pair) {
+    EXPECT_TRUE(sys->add_particle(Vec3(0, 0, -3 * kR + d_w + overlap(f_adh - pull)), Vec3::Zero(), kR).ok());
+  }
   EXPECT_TRUE(sys->run(20000).ok());  // 40 ms, ≫ the contact time
   const auto& p = sys->particles();
   const std::size_t hanging = test::index_of(p, pair ? 1 : 0);

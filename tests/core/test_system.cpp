@@ -187,7 +187,9 @@ TEST(StepTimes, ThreadSharesAddUpToTheForcePhase) {
     EXPECT_GT(t.walls_busy, 0) << threads;
     EXPECT_GT(t.integrate, 0) << threads;
     EXPECT_LE(shares, threads * t.force * (1 + 1e-9)) << threads;
-    if (threads == 1) EXPECT_GT(shares, 0.9 * t.force);
+    if (threads == 1) {
+      EXPECT_GT(shares, 0.9 * t.force);
+    }
   }
 }
 

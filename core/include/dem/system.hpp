@@ -128,7 +128,7 @@ struct StepTimes {
   double force = 0;         // the force phase
   double rows_busy = 0;     // pair rows
   double barrier_wait = 0;  // after the pair rows
-  double walls_busy = 0;    // partners' shares, gravity, walls
+  double walls_busy = 0;    // walls, and the band's partner shares after the barrier
   double end_wait = 0;      // after the walls
 };
 
@@ -298,15 +298,10 @@ class System {
   std::vector<std::int32_t> carry_slot_scratch_;  // per old particle, for carry_wall_list
   WallList carry_list_scratch_;                  // the list being carried over
   std::vector<WallLoad> wall_loads_;
-  // How the two halves of the force phase split the particles among the threads.
-  ThreadSplit pair_split_;  // each thread's run: its pair rows, its particles' walls
+  // Each thread's run of particles: its pair rows, its particles' walls, their integration.
+  ThreadSplit pair_split_;
   std::vector<contact::PairBatch> pair_batches_;  // per thread, for pair_rows_batched
   std::vector<double> thread_done_;               // per thread: when its force phase ended
-  // Thread t's run of particles in the integration passes: its pair rows' run, so that
-  // a particle's state stays in the cache of the core that computes its rows (the static
-  // even split of a parallel for moved every particle between the two at the
-  // boundary, each step, in each direction).
-  std::pair<std::size_t, std::size_t> integration_run(int t, int team, std::size_t n) const;
   std::vector<WallContactSlot> wall_slots_;  // kWallSlots per particle
   std::vector<WallContactSlot> wall_slots_scratch_;  // rebuild_lists() reorders into it
   std::vector<std::vector<WallLoad>> wall_load_parts_;  // per candidate, summed in order
