@@ -9,6 +9,8 @@
 // The settled bed can be cached (--cache FILE) so repeated runs skip the settling.
 // The last line of output is machine-readable:
 //   particle_steps_per_s=<value> threads=<T> n=<N>
+// T is the threads the run used: fewer than --threads for a bed too small to share
+// (--min-particles-per-thread).
 #include <CLI/CLI.hpp>
 #include <omp.h>
 
@@ -42,7 +44,7 @@ Box floor_for(long n) {
   return {std::sqrt(area * aspect), std::sqrt(area / aspect)};
 }
 
-Result<std::unique_ptr<System>> make_system(long n, int threads, double dt) {
+Result<std::unique_ptr<System>> make_system(long n, int threads, int min_per_thread, double dt) {
   const Box box = floor_for(n);
   const double vol = double(n) * kPi / 6.0 * kDiameter * kDiameter * kDiameter;
   const double h_insert = vol / (kBedSolidFraction * box.lx * box.ly);
@@ -53,6 +55,7 @@ Result<std::unique_ptr<System>> make_system(long n, int threads, double dt) {
   cfg.dt = dt;
   cfg.skin = 1e-4;
   cfg.threads = threads;
+  cfg.min_particles_per_thread = min_per_thread;
   for (contact::InteractionParams* ip : {&cfg.pp, &cfg.pw}) {
     ip->normal.stiffness = 7000;
     ip->normal.restitution = 0.1;
@@ -96,11 +99,15 @@ int main(int argc, char** argv) {
   CLI::App app{"Reference DEM benchmark: a settled dense bed of 1 mm spheres"};
   long n = 20000;
   int threads = omp_get_max_threads();
+  int min_per_thread = SystemConfig{}.min_particles_per_thread;
   long steps = 10000, warmup = 1000;
   long settle_steps = 25000, relax_steps = 10000;
   std::string cache;
   app.add_option("--n", n, "particles")->check(CLI::Range(100L, 2000000L));
   app.add_option("--threads", threads, "OpenMP threads")->check(CLI::Range(1, 256));
+  app.add_option("--min-particles-per-thread", min_per_thread,
+                 "use at most one thread per this many particles (0: all of --threads)")
+      ->check(CLI::Range(0, 100000000));
   app.add_option("--steps", steps, "timed steps")->check(CLI::Range(1L, 100000000L));
   app.add_option("--warmup", warmup, "untimed steps before timing")->check(CLI::Range(0L, 100000000L));
   app.add_option("--settle-steps", settle_steps, "fall-and-settle steps at dt = 2.4e-6 s");
@@ -108,7 +115,7 @@ int main(int argc, char** argv) {
   app.add_option("--cache", cache, "checkpoint file of the settled bed (written if missing)");
   CLI11_PARSE(app, argc, argv);
 
-  auto made = make_system(n, threads, kSettleDt);
+  auto made = make_system(n, threads, min_per_thread, kSettleDt);
   if (!made.ok()) {
     std::cerr << "core_bench: " << made.error().to_string() << "\n";
     return 2;
@@ -160,6 +167,10 @@ int main(int argc, char** argv) {
       (a.integrate - b.integrate) * us, (a.bookkeeping - b.bookkeeping) * us, (a.force - b.force) * us,
       (a.rows_busy - b.rows_busy) * us, (a.barrier_wait - b.barrier_wait) * us, (a.walls_busy - b.walls_busy) * us,
       (a.end_wait - b.end_wait) * us);
-  std::printf("particle_steps_per_s=%.4e threads=%d n=%zu\n", ps / wall, threads, sys.live_particles());
+  const int used = sys.team_size();
+  if (used != threads)
+    std::printf("ran on %d of the %d threads asked for: at most one per %d particles (--min-particles-per-thread)\n",
+                used, threads, min_per_thread);
+  std::printf("particle_steps_per_s=%.4e threads=%d n=%zu\n", ps / wall, used, sys.live_particles());
   return 0;
 }

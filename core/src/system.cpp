@@ -66,6 +66,8 @@ Result<std::unique_ptr<System>> System::create(const SystemConfig& config) {
   if (!(c.max_dt_fraction > 0 && c.max_dt_fraction <= 0.5))
     return invalid_argument("max_dt_fraction", "must lie in (0, 0.5]");
   if (c.threads < 0) return invalid_argument("threads", "thread count must be >= 0");
+  if (c.min_particles_per_thread < 0)
+    return invalid_argument("min_particles_per_thread", "must be >= 0 (0: no limit)");
   if (Status s = contact::validate(c.pp, "pp"); !s.ok()) return s.error();
   if (Status s = contact::validate(c.pw, "pw"); !s.ok()) return s.error();
   if (c.pp.rolling.model != RollingModel::kNone && c.pw.rolling.model != RollingModel::kNone &&
@@ -76,6 +78,12 @@ Result<std::unique_ptr<System>> System::create(const SystemConfig& config) {
   std::unique_ptr<System> sys(new System(c));
   sys->threads_ = c.threads > 0 ? c.threads : omp_get_max_threads();
   return sys;
+}
+
+int System::team_size() const {
+  if (cfg_.min_particles_per_thread <= 0) return threads_;
+  const std::size_t allowed = p_.size() / std::size_t(cfg_.min_particles_per_thread);
+  return int(std::clamp<std::size_t>(allowed, 1, std::size_t(threads_)));
 }
 
 Result<int> System::add_wall(Wall wall) {
@@ -241,7 +249,7 @@ void System::rebuild_lists() {
   for (std::size_t i = 1; i < p_.size() && uniform_; ++i)
     uniform_ = p_.radius[i] == uniform_radius_ && p_.mass[i] == uniform_mass_;
   if (!lists_valid_ && n_at_build_ == 0) pairs_.clear();
-  pairs_.build(p_, grid_, reach, cfg_.skin, new_to_old, threads());
+  pairs_.build(p_, grid_, reach, cfg_.skin, new_to_old, team_size());
   x_at_build_ = p_.x;
   n_at_build_ = p_.size();
   const double drift = std::sqrt(drift2);
@@ -303,7 +311,7 @@ void System::rebuild_wall_list(std::size_t w, double drift) {
       [&](const auto& shape) {
         const geom::Aabb box = shape.bounds();
         // Dynamic: the costly queries cluster (particles near the surface, in index order).
-#pragma omp parallel for num_threads(threads()) schedule(dynamic, 256)
+#pragma omp parallel for num_threads(team_size()) schedule(dynamic, 256)
         for (std::size_t i = 0; i < n; ++i) {
           if (p_.inv_mass[i] == 0) continue;
           const double contact_range = p_.radius[i] + reach;
@@ -744,7 +752,7 @@ std::int64_t System::wall_candidates(std::size_t w, const Shape& shape, std::siz
 template <RollingModel kRoll, bool kBridge, bool kUniform>
 void System::force_phase() {
   const std::size_t n = p_.size();
-  const int t_count = threads();
+  const int t_count = team_size();
   if (pair_split_.parts() != t_count) {
     // First split: equal shares of the pair list's entries.
     std::vector<double> bounds(std::size_t(t_count) + 1, 1.0);
@@ -965,7 +973,7 @@ Status System::step() {
   const Vec3 dlo = cfg_.domain_lo, dhi = cfg_.domain_hi;
   const double h = 0.5 * dt;
   const double step_start = omp_get_wtime();
-#pragma omp parallel num_threads(threads()) reduction(max : max_disp2) reduction(| : any_flag)
+#pragma omp parallel num_threads(team_size()) reduction(max : max_disp2) reduction(| : any_flag)
   {
     // Each thread takes its force phase's run, so that a particle's state stays in the
     // cache of the core that computes its forces; OpenMP's even halves moved the
@@ -1055,7 +1063,7 @@ Status System::step() {
   const std::size_t n = p_.size();
   const double vmax2 = cfg_.max_speed * cfg_.max_speed;
   std::int64_t bad = std::int64_t(n);
-#pragma omp parallel num_threads(threads()) reduction(min : bad)
+#pragma omp parallel num_threads(team_size()) reduction(min : bad)
   {
     const auto [run_begin, run_end] = pair_split_.range(omp_get_thread_num(), omp_get_num_threads(), n);
     for (std::size_t i = run_begin; i < run_end; ++i) {

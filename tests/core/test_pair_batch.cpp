@@ -147,6 +147,7 @@ std::unique_ptr<System> settling_bed(bool vector_kernel, int threads) {
   c.pp.adhesion_force = 1e-6;
   c.pw.adhesion_force = 1e-6;
   c.threads = threads;
+  c.min_particles_per_thread = 0;  // the thread count asked for is the one used
   c.vector_pair_kernel = vector_kernel;
   auto sys = make(c);
   add_plane(*sys, Vec3(0, 0, 0), Vec3::UnitZ());

@@ -112,6 +112,7 @@ std::unique_ptr<System> gas(int threads, double restitution, double friction, st
   SystemConfig c = test::base_config(dt_fraction * tc);
   c.gravity = Vec3(0, 0, -9.81);
   c.threads = threads;
+  c.min_particles_per_thread = 0;  // the thread count asked for is the one used
   for (auto* ip : {&c.pp, &c.pw}) {
     ip->normal.restitution = restitution;
     ip->tangential.friction = friction;
@@ -146,7 +147,7 @@ double total_energy(const System& s) { return s.kinetic_energy() + s.gravitation
 // symplectic: the energy error stays bounded, O(dt²) (Hairer, Lubich & Wanner,
 // Geometric Numerical Integration, ch. IX). Here dt = t_c/100 keeps it below 1e-4.
 TEST(Integrator, ConservesEnergyWithoutDampingAndFriction) {
-  auto sys = gas(2, 1.0, 0.0);
+  auto sys = gas(1, 1.0, 0.0);
   sys->evaluate_forces();
   const double e0 = total_energy(*sys);
   double worst = 0;
@@ -191,6 +192,37 @@ TEST(StepTimes, ThreadSharesAddUpToTheForcePhase) {
       EXPECT_GT(shares, 0.9 * t.force);
     }
   }
+}
+
+// A small system runs on fewer threads than asked for (see SystemConfig::
+// min_particles_per_thread); the count follows the particles as they are added.
+TEST(TeamSize, OneThreadPerMinimumNumberOfParticles) {
+  SystemConfig c = test::base_config(1e-6);
+  c.threads = 4;
+  c.min_particles_per_thread = 100;
+  auto sys = test::make(c);
+  EXPECT_EQ(sys->team_size(), 1) << "no particles";
+  auto add = [&](int count) {
+    for (int k = 0; k < count; ++k) {
+      const std::size_t i = sys->particles().size();
+      const Vec3 x(0.1 + 0.002 * double(i % 100), 0.1 + 0.002 * double(i / 100), 0.5);
+      ASSERT_TRUE(sys->add_particle(x, Vec3::Zero(), 0.5e-3).ok());
+    }
+  };
+  add(199);
+  EXPECT_EQ(sys->team_size(), 1) << "199 particles, 100 per thread";
+  add(1);
+  EXPECT_EQ(sys->team_size(), 2) << "200 particles";
+  add(300);
+  EXPECT_EQ(sys->team_size(), 4) << "500 particles: capped at the configured 4";
+  SystemConfig unlimited = c;
+  unlimited.min_particles_per_thread = 0;
+  EXPECT_EQ(test::make(unlimited)->team_size(), 4) << "0: no minimum";
+  SystemConfig bad = c;
+  bad.min_particles_per_thread = -1;
+  auto refused = System::create(bad);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.error().field, "min_particles_per_thread");
 }
 
 namespace {

@@ -19,7 +19,7 @@ if(TARGET dem_jobs)
   add_executable(server_e2e_tests e2e_dem_test.cpp)
   target_link_libraries(server_e2e_tests PRIVATE dem_server GTest::gtest GTest::gtest_main)
   target_include_directories(server_e2e_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-  gtest_discover_tests(server_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS "service;e2e")
+  gtest_discover_tests(server_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS "service;e2e" ENVIRONMENT "${DEM_TEST_ENVIRONMENT}")
 endif()
 
 # deploy/: one package list for .ci/run and the Dockerfile, and the files the docs name.

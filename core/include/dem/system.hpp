@@ -45,6 +45,13 @@ struct SystemConfig {
   // pair). 0.2 gives at least five steps per contact.
   double max_dt_fraction = 0.2;
   int threads = 0;                      // OpenMP threads (0 = OpenMP's default)
+  // Fewer threads for a small system: at most one per this many particles (0: no limit).
+  // A step forks and joins three times, which a small system does not repay: core_bench
+  // on two cores, 2026-12-18, one thread against two: 8.7e6 against 7.2e6 particle-steps/s
+  // at N = 500, 9.1e6 against 1.2e7 at N = 1 000. On a machine with more runnable threads
+  // than cores each join can wait a scheduler time slice, so a small system on several
+  // threads runs many times slower there. Results are the same at any thread count.
+  int min_particles_per_thread = 400;
   // Particle pairs through the AVX2 batch kernel where the CPU has AVX2 and the model is
   // the common one (equal particles, no rolling resistance, no liquid bridge). Results
   // are the same bit for bit either way; false is for the test that checks just that.
@@ -171,6 +178,9 @@ class System {
   const SystemConfig& config() const { return cfg_; }
   const SystemStats& stats() const { return stats_; }
   const StepTimes& step_times() const { return times_; }
+  // Threads a step uses now: the configured count, but no more than one per
+  // min_particles_per_thread particles (at least one). Results do not depend on it.
+  int team_size() const;
   std::size_t live_particles() const;
   std::size_t contact_count() const;  // pair contacts with force last step
 
@@ -251,7 +261,6 @@ class System {
   void insert_particles();
   void remove_particle(std::size_t i);
   double wall_surface_travel_bound(std::size_t w) const;
-  int threads() const { return threads_; }
 
   SystemConfig cfg_;
   int threads_ = 1;
