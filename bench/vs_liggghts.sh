@@ -4,7 +4,13 @@
 #
 #   bench/vs_liggghts.sh [--n 20000[,90000...]] [--all-sizes] [--steps 10000] [--warmup 1000]
 #                        [--cores 1,2] [--workdir DIR] [--liggghts-only | --ours-only]
-#                        [--no-build] [--no-install]
+#                        [--repeat 1] [--no-build] [--no-install]
+#
+# --repeat R runs each pair (LIGGGHTS, then ours) R times in turn and reports the median
+# of each program's figures, the ratio of the medians, and the lowest and highest ratio
+# of a pair run back to back. Use it on a shared machine: on the 2-core machines this
+# project uses, the same core_bench run varied by +-15 % from one minute to the next
+# (1.32e7 to 1.66e7 particle-steps/s on 2 threads, 2026-12-18).
 #
 # Environment: CORE_BENCH (path of core_bench; default build/core/core_bench, built if
 # needed), LIGGGHTS (default liggghts), MPIRUN (default mpirun), MPIRUN_FLAGS (extra flags),
@@ -23,6 +29,7 @@ DECKS=$HERE/liggghts
 SIZES=(20000)
 STEPS=10000
 WARMUP=1000
+REPEAT=1
 CORES=(1 2)
 WORK=${BENCH_WORKDIR:-$ROOT/build/bench-liggghts}
 RUN_LIGGGHTS=1
@@ -40,6 +47,12 @@ export OMPI_MCA_btl_vader_single_copy_mechanism=${OMPI_MCA_btl_vader_single_copy
 
 usage() { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit "${1:-0}"; }
 die() { echo "vs_liggghts: $*" >&2; exit 1; }
+# median of the numeric arguments ("n/a" when there are none)
+median() {
+  printf '%s\n' "$@" | awk '$1 + 0 > 0' | sort -g \
+    | awk '{ v[NR] = $1 } END { if (!NR) print "n/a"; else if (NR % 2) print v[(NR + 1) / 2];
+             else printf "%.4e\n", (v[NR / 2] + v[NR / 2 + 1]) / 2 }'
+}
 
 while [[ $# -gt 0 ]]; do
   case $1 in
@@ -47,6 +60,7 @@ while [[ $# -gt 0 ]]; do
     --all-sizes) SIZES=(2000 20000 90000 200000); shift ;;
     --steps) STEPS=$2; shift 2 ;;
     --warmup) WARMUP=$2; shift 2 ;;
+    --repeat) REPEAT=$2; shift 2 ;;
     --cores) IFS=', ' read -r -a CORES <<< "$2"; shift 2 ;;
     --workdir) WORK=$2; shift 2 ;;
     --liggghts-only) RUN_OURS=0; shift ;;
@@ -57,7 +71,7 @@ while [[ $# -gt 0 ]]; do
     *) echo "unknown option: $1" >&2; usage 2 ;;
   esac
 done
-for v in "$STEPS" "$WARMUP" "${SIZES[@]}" "${CORES[@]}"; do
+for v in "$STEPS" "$WARMUP" "$REPEAT" "${SIZES[@]}" "${CORES[@]}"; do
   [[ $v =~ ^[0-9]+$ && $v -gt 0 ]] || die "expected a positive integer, got '$v'"
 done
 
@@ -138,16 +152,16 @@ loop_rate() {
        END { if (t > 0) printf "%.4e %d\n", s * n / t, n; else exit 1 }' "$1"
 }
 
-liggghts_rate() { # liggghts_rate N RANKS LX LY RESTART
-  local n=$1 np=$2 lx=$3 ly=$4 rst=$5 log="$WORK/bench_N$1_np$2.log"
+liggghts_rate() { # liggghts_rate N RANKS LX LY RESTART ROUND
+  local n=$1 np=$2 lx=$3 ly=$4 rst=$5 log="$WORK/bench_N$1_np$2_r$6.log"
   lig "$np" "$log" -in bed_bench.lmp -var LX "$lx" -var LY "$ly" -var RESTART "$rst" \
       -var NSTEPS "$STEPS" -var NWARM "$WARMUP" \
     || { grep -h ERROR "$log"* >&2 || true; echo "n/a"; return; }
   loop_rate "$log" | cut -d' ' -f1
 }
 
-ours_rate() { # ours_rate N THREADS
-  local n=$1 t=$2 log="$WORK/core_bench_N$1_t$2.log"
+ours_rate() { # ours_rate N THREADS ROUND
+  local n=$1 t=$2 log="$WORK/core_bench_N$1_t$2_r$3.log"
   [[ -n $CORE_BENCH ]] || { echo "n/a"; return; }
   local -a args=(--n "$n" --threads "$t" --steps "$STEPS")
   # optional flags, passed only when this core_bench offers them
@@ -184,25 +198,42 @@ for n in "${SIZES[@]}"; do
   rst=""
   [[ $RUN_LIGGGHTS == 1 ]] && rst=$(settle_bed "$n" "$lx" "$ly")
   for c in "${CORES[@]}"; do
-    lr="n/a"; or="n/a"
-    if [[ $RUN_LIGGGHTS == 1 ]]; then
-      echo "== LIGGGHTS N=$n on $c rank(s): $WARMUP + $STEPS steps" >&2
-      lr=$(liggghts_rate "$n" "$c" "$lx" "$ly" "$rst")
-    fi
-    if [[ -n $CORE_BENCH ]]; then
-      echo "== core_bench N=$n on $c thread(s): $STEPS timed steps" >&2
-      or=$(ours_rate "$n" "$c")
-      [[ $or != n/a ]] || OURS_MISSING="core_bench failed at N=$n, $c thread(s)"
-    fi
+    lrs=(); ors=()
+    for ((round = 1; round <= REPEAT; ++round)); do
+      lr="n/a"; or="n/a"
+      if [[ $RUN_LIGGGHTS == 1 ]]; then
+        echo "== LIGGGHTS N=$n on $c rank(s): $WARMUP + $STEPS steps (round $round of $REPEAT)" >&2
+        lr=$(liggghts_rate "$n" "$c" "$lx" "$ly" "$rst" "$round")
+      fi
+      if [[ -n $CORE_BENCH ]]; then
+        echo "== core_bench N=$n on $c thread(s): $STEPS timed steps (round $round of $REPEAT)" >&2
+        or=$(ours_rate "$n" "$c" "$round")
+        [[ $or != n/a ]] || OURS_MISSING="core_bench failed at N=$n, $c thread(s)"
+      fi
+      lrs+=("$lr"); ors+=("$or")
+    done
+    lr=$(median "${lrs[@]}"); or=$(median "${ors[@]}")
     ratio=$(awk -v a="$or" -v b="$lr" 'BEGIN { if (a + 0 > 0 && b + 0 > 0) printf "%.2f", a / b; else print "n/a" }')
-    rows+=("$(printf '%8s %6s %16s %16s %8s' "$n" "$c" "$lr" "$or" "$ratio")")
+    row=$(printf '%8s %6s %16s %16s %8s' "$n" "$c" "$lr" "$or" "$ratio")
+    if ((REPEAT > 1)); then
+      range=$(paste -d' ' <(printf '%s\n' "${ors[@]}") <(printf '%s\n' "${lrs[@]}") \
+        | awk '$1 + 0 > 0 && $2 + 0 > 0 { r = $1 / $2; if (!k++ || r < lo) lo = r; if (r > hi) hi = r }
+               END { if (k) printf "%.2f-%.2f", lo, hi; else print "n/a" }')
+      row+=$(printf ' %12s' "$range")
+    fi
+    rows+=("$row")
   done
 done
 
 {
   echo "# vs_liggghts $STAMP on $(hostname) ($(nproc) cores): timed $STEPS steps after $WARMUP warm-up; one-core runs pinned to CPU $PIN_CPU"
   echo "# particle-steps/s; ratio = ours / LIGGGHTS (above 1: ours is faster); cores = MPI ranks / OpenMP threads"
-  printf '%8s %6s %16s %16s %8s\n' N cores LIGGGHTS ours ratio
+  if ((REPEAT > 1)); then
+    echo "# $REPEAT rounds: the medians of each program's figures, their ratio, and the range of the rounds' ratios"
+    printf '%8s %6s %16s %16s %8s %12s\n' N cores LIGGGHTS ours ratio "round ratios"
+  else
+    printf '%8s %6s %16s %16s %8s\n' N cores LIGGGHTS ours ratio
+  fi
   printf '%s\n' "${rows[@]}"
   [[ -z $OURS_MISSING ]] || echo "# ours: not run ($OURS_MISSING)"
 } | tee "$RESULTS"
