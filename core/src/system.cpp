@@ -740,7 +740,10 @@ std::int64_t System::wall_candidates(std::size_t w, const Shape& shape, std::siz
 // barrier, the walls' forces on those of them whose pair forces are already complete
 // (every row naming them lies in the run: all but a band at the run's start). After the
 // barrier it adds the slots of that band (the shares from the previous run's rows) and
-// the band's walls. Every particle's force is summed in one order (its pair row, the
+// the band's walls. The first run has no band; it keeps the walls of its last particles
+// for after the barrier, a share that follows the others' band work (without it, the
+// first thread waited at the phase's end: 48 us a step summed over two threads on the
+// 20 000-particle bed, 6-12 us with it). Every particle's force is summed in one order (its pair row, the
 // partners' shares, gravity, the walls in turn) whatever the runs, so results do not
 // depend on where they are split, and each particle stays with one thread (and cache)
 // through the whole step. The split moves after every step so that the threads reach the
@@ -772,6 +775,9 @@ void System::force_phase() {
   }
   std::int64_t overflow = 0;
   if (thread_done_.size() < std::size_t(t_count)) thread_done_.resize(std::size_t(t_count));
+  if (after_barrier_busy_.size() < std::size_t(t_count)) after_barrier_busy_.resize(std::size_t(t_count));
+  const double deferred_fraction = t_count > 1 ? deferred_walls_fraction_ : 0.0;
+  double first_walls_before = 0;  // the first run's wall time before the barrier
   double rows_busy = 0, barrier_wait = 0, walls_busy = 0;
   const double phase_start = omp_get_wtime();
 #pragma omp parallel num_threads(t_count) reduction(+ : overflow, rows_busy, barrier_wait, walls_busy)
@@ -790,11 +796,13 @@ void System::force_phase() {
     else
       pair_rows<kRoll, kBridge, kUniform>(run_begin, run_end, run_begin, run_end);
     const double rows_done = omp_get_wtime();
-    auto walls_of_run = [&](bool complete_ones) {
+    // The walls' forces on the particles [lo, hi) of this run: on those whose pair forces
+    // were complete when this run's rows were (complete_ones), or on the band.
+    auto walls_of_run = [&](bool complete_ones, std::size_t lo, std::size_t hi) {
       for (std::size_t w = 0; w < walls_.size(); ++w) {
         const std::vector<std::uint32_t>& cand = wall_lists_[w].particle;  // ascending
-        const auto k_begin = std::size_t(std::lower_bound(cand.begin(), cand.end(), run_begin) - cand.begin());
-        const auto k_end = std::size_t(std::lower_bound(cand.begin(), cand.end(), run_end) - cand.begin());
+        const auto k_begin = std::size_t(std::lower_bound(cand.begin(), cand.end(), lo) - cand.begin());
+        const auto k_end = std::size_t(std::lower_bound(cand.begin(), cand.end(), hi) - cand.begin());
         std::visit(
             [&](const auto& shape) {
               overflow += wall_candidates<std::decay_t<decltype(shape)>, kRoll, kBridge>(w, shape, k_begin, k_end,
@@ -803,15 +811,26 @@ void System::force_phase() {
             walls_[w].shape);
       }
     };
-    walls_of_run(true);
+    // The first run (no band) leaves the walls of its last particles for after the
+    // barrier. Each particle still gets its walls in wall order, after its pair forces.
+    const std::size_t deferred_from =
+        t == 0 && team > 1
+            ? run_end - std::min(run_end - run_begin,
+                                 std::size_t(std::llround(deferred_fraction * double(run_end - run_begin))))
+            : run_end;
+    walls_of_run(true, run_begin, deferred_from);
     const double ready = omp_get_wtime();
 #pragma omp barrier
     const double resumed = omp_get_wtime();
-    if (run_begin > 0) {  // the first run has no band: every row naming its particles is its own
+    if (run_begin > 0) {
       complete_shared_forces(run_begin, run_end, team);
-      walls_of_run(false);
+      walls_of_run(false, run_begin, run_end);
+    } else if (deferred_from < run_end) {  // the first run: every row naming its particles is its own
+      walls_of_run(true, deferred_from, run_end);
     }
     const double walls_done = omp_get_wtime();
+    after_barrier_busy_[std::size_t(t)] = walls_done - resumed;
+    if (t == 0) first_walls_before = ready - rows_done;
     pair_split_.record(t, ready - start);
     rows_busy += rows_done - start;
     walls_busy += (ready - rows_done) + (walls_done - resumed);
@@ -835,6 +854,18 @@ void System::force_phase() {
     wall_loads_[w] = total;
   }
   pair_split_.rebalance();
+  if (t_count > 1) {
+    // Move the first run's deferred share so that its time after the barrier comes
+    // halfway closer to the others' mean (its wall time taken as spread evenly over the
+    // run; the error of that is corrected step by step).
+    double others = 0;
+    for (int t = 1; t < t_count; ++t) others += after_barrier_busy_[std::size_t(t)];
+    others /= double(t_count - 1);
+    const double first_walls = first_walls_before + after_barrier_busy_[0];
+    if (first_walls > 0)
+      deferred_walls_fraction_ = std::clamp(
+          deferred_walls_fraction_ + 0.5 * (others - after_barrier_busy_[0]) / first_walls, 0.0, 1.0);
+  }
 }
 
 void System::compute_forces() {

@@ -309,6 +309,11 @@ class System {
   std::vector<WallLoad> wall_loads_;
   // Each thread's run of particles: its pair rows, its particles' walls, their integration.
   ThreadSplit pair_split_;
+  // The first run has no band to finish after the barrier, so it would wait there while
+  // the others finish theirs: it keeps the walls of its last particles (this fraction of
+  // its run, moved each step towards an equal share) for after the barrier instead.
+  double deferred_walls_fraction_ = 0;
+  std::vector<double> after_barrier_busy_;  // per thread, this step
   std::vector<contact::PairBatch> pair_batches_;  // per thread, for pair_rows_batched
   std::vector<double> thread_done_;               // per thread: when its force phase ended
   std::vector<WallContactSlot> wall_slots_;  // kWallSlots per particle
