@@ -743,10 +743,10 @@ std::int64_t System::wall_candidates(std::size_t w, const Shape& shape, std::siz
 // the band's walls. The first run has no band; it keeps the walls of its last particles
 // for after the barrier, a share that follows the others' band work (without it, the
 // first thread waited at the phase's end: 48 us a step summed over two threads on the
-// 20 000-particle bed, 6-12 us with it). Every particle's force is summed in one order (its pair row, the
-// partners' shares, gravity, the walls in turn) whatever the runs, so results do not
-// depend on where they are split, and each particle stays with one thread (and cache)
-// through the whole step. The split moves after every step so that the threads reach the
+// 20 000-particle bed, 6-12 us with it). Every particle's force is summed in one order
+// (its pair row, the partners' shares, gravity, the walls in turn) whatever the runs,
+// so results do not depend on where they are split, and each particle stays with one
+// thread (and cache) through the whole step. The split moves after every step so that the threads reach the
 // barrier together (dem/thread_split.hpp): the costly particles (in contact with the
 // screw, under the bed) cluster in index order. (Dealing the wall candidates out in small
 // chunks instead spread each particle over both caches and ran 35 % slower. A second
@@ -776,8 +776,9 @@ void System::force_phase() {
   std::int64_t overflow = 0;
   if (thread_done_.size() < std::size_t(t_count)) thread_done_.resize(std::size_t(t_count));
   if (after_barrier_busy_.size() < std::size_t(t_count)) after_barrier_busy_.resize(std::size_t(t_count));
-  const double deferred_fraction = t_count > 1 ? deferred_walls_fraction_ : 0.0;
+  const double deferred_fraction = deferred_walls_fraction_;  // used only by a team of two or more
   double first_walls_before = 0;  // the first run's wall time before the barrier
+  int team_used = 1;              // the team OpenMP gave (at most t_count)
   double rows_busy = 0, barrier_wait = 0, walls_busy = 0;
   const double phase_start = omp_get_wtime();
 #pragma omp parallel num_threads(t_count) reduction(+ : overflow, rows_busy, barrier_wait, walls_busy)
@@ -830,7 +831,10 @@ void System::force_phase() {
     }
     const double walls_done = omp_get_wtime();
     after_barrier_busy_[std::size_t(t)] = walls_done - resumed;
-    if (t == 0) first_walls_before = ready - rows_done;
+    if (t == 0) {
+      first_walls_before = ready - rows_done;
+      team_used = team;
+    }
     pair_split_.record(t, ready - start);
     rows_busy += rows_done - start;
     walls_busy += (ready - rows_done) + (walls_done - resumed);
@@ -854,13 +858,13 @@ void System::force_phase() {
     wall_loads_[w] = total;
   }
   pair_split_.rebalance();
-  if (t_count > 1) {
+  if (team_used > 1) {
     // Move the first run's deferred share so that its time after the barrier comes
     // halfway closer to the others' mean (its wall time taken as spread evenly over the
     // run; the error of that is corrected step by step).
     double others = 0;
-    for (int t = 1; t < t_count; ++t) others += after_barrier_busy_[std::size_t(t)];
-    others /= double(t_count - 1);
+    for (int t = 1; t < team_used; ++t) others += after_barrier_busy_[std::size_t(t)];
+    others /= double(team_used - 1);
     const double first_walls = first_walls_before + after_barrier_busy_[0];
     if (first_walls > 0)
       deferred_walls_fraction_ = std::clamp(
