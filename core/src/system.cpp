@@ -459,7 +459,10 @@ void System::pair_rows(std::size_t row_begin, std::size_t row_end, std::size_t o
           g.i_roll = 1.0 / (1.0 / (kSphereAboutContact * mass[i] * ri * ri) +
                             1.0 / (kSphereAboutContact * mass[j] * rj * rj));
       }
-      g.v_rel = v[i] - v[j] - (g.radius_i * w[i] + g.radius_j * w[j]).cross(g.normal);
+      if constexpr (kUniform)  // equal lever arms: one product (the batch kernel's form)
+        g.v_rel = v[i] - v[j] - (g.radius_i * (w[i] + w[j])).cross(g.normal);
+      else
+        g.v_rel = v[i] - v[j] - (g.radius_i * w[i] + g.radius_j * w[j]).cross(g.normal);
       g.w_rel = w[i] - w[j];
       const contact::ContactForce cf = contact::evaluate_contact<kRoll, kBridge>(
           pp, g, dt, contact::ContactHistoryRef{shear[k], roll[k], bridge[k]});
@@ -562,12 +565,11 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
         const std::uint32_t k = entry[c];
         const std::uint32_t j = partner[k];
         const Vec3 dv = vi - v[j];
-        const Vec3& wj = w[j];
+        const Vec3 ws = wi + w[j];
         const Vec3& s = shear[k];
         double* e = batch.contact(c);
         e[PB::kVx * G] = dv.x(), e[PB::kVy * G] = dv.y(), e[PB::kVz * G] = dv.z();
-        e[PB::kWix * G] = wi.x(), e[PB::kWiy * G] = wi.y(), e[PB::kWiz * G] = wi.z();
-        e[PB::kWjx * G] = wj.x(), e[PB::kWjy * G] = wj.y(), e[PB::kWjz * G] = wj.z();
+        e[PB::kWx * G] = ws.x(), e[PB::kWy * G] = ws.y(), e[PB::kWz * G] = ws.z();
         e[PB::kSx * G] = s.x(), e[PB::kSy * G] = s.y(), e[PB::kSz * G] = s.z();
       }
       row_end_count[i - batch_first] = std::uint32_t(n);
@@ -995,20 +997,74 @@ inline bool inside(const Vec3& x, const Vec3& lo, const Vec3& hi) {
 }
 }  // namespace
 
-Status System::step() {
+Status System::step() { return advance(false, true); }
+
+Status System::run(std::int64_t steps, const std::function<bool()>& keep_going) {
+  if (keep_going) {  // the callback may look at the state between steps: each step whole
+    for (std::int64_t s = 0; s < steps; ++s) {
+      if (!keep_going()) return Status::Ok();
+      if (Status st = step(); !st.ok()) return st;
+    }
+    return Status::Ok();
+  }
+  for (std::int64_t s = 0; s < steps; ++s)
+    if (Status st = advance(s > 0, s + 1 == steps); !st.ok()) return st;
+  return Status::Ok();
+}
+
+Error System::blow_up(std::size_t i) const {
+  std::ostringstream msg;
+  msg << "simulation became unstable at step " << stats_.steps << " (t = " << time_ << " s): particle " << p_.id[i]
+      << " at (" << p_.x[i].transpose() << ") has speed " << p_.v[i].norm() << " m/s (limit " << cfg_.max_speed
+      << " m/s)";
+  if (!p_.v[i].allFinite()) msg << " and non-finite velocity";
+  msg << "; the time step or stiffness is likely wrong for this set-up";
+  return Error{Error::Code::kNumericalFailure, "", msg.str()};
+}
+
+Status System::closing_kick() {
+  const double h = 0.5 * cfg_.dt;
+  const std::size_t n = p_.size();
+  const double vmax2 = cfg_.max_speed * cfg_.max_speed;
+  std::int64_t bad = std::int64_t(n);
+  const double start = omp_get_wtime();
+#pragma omp parallel num_threads(team_size()) reduction(min : bad)
+  {
+    const auto [run_begin, run_end] = pair_split_.range(omp_get_thread_num(), omp_get_num_threads(), n);
+    for (std::size_t i = run_begin; i < run_end; ++i) {
+      p_.v[i] += (h * p_.inv_mass[i]) * p_.f[i];
+      p_.w[i] += (h * p_.inv_inertia[i]) * p_.t[i];
+      const double v2 = p_.v[i].squaredNorm();
+      if (!(v2 <= vmax2) || !p_.w[i].allFinite()) bad = std::min(bad, std::int64_t(i));
+    }
+  }
+  times_.integrate += omp_get_wtime() - start;
+  if (bad < std::int64_t(n)) return blow_up(std::size_t(bad));
+  return Status::Ok();
+}
+
+Status System::advance(bool kick_pending, bool close) {
   const double dt = cfg_.dt;
+  if (kick_pending && (!lists_valid_ || !forces_valid_)) {
+    // Forces about to be recomputed (or particles reordered): the pending kick first.
+    if (Status st = closing_kick(); !st.ok()) return st;
+    kick_pending = false;
+  }
   if (!lists_valid_) rebuild_lists();  // may compact away removed particles
   if (!forces_valid_) compute_forces();
   const std::size_t n0 = p_.size();
 
-  // 1. kick + drift, and (2.) in the same pass: outlets, lost particles, displacement
+  // 1. (the previous step's closing half kick, when left to this pass,) kick + drift, and
+  // (2.) in the same pass: outlets, lost particles, displacement
   flags_.resize(n0);
   double max_disp2 = 0;
   int any_flag = 0;
   const Vec3 dlo = cfg_.domain_lo, dhi = cfg_.domain_hi;
   const double h = 0.5 * dt;
   const double step_start = omp_get_wtime();
-#pragma omp parallel num_threads(team_size()) reduction(max : max_disp2) reduction(| : any_flag)
+  const double vmax2 = cfg_.max_speed * cfg_.max_speed;
+  std::int64_t bad = std::int64_t(n0);  // with kick_pending: the first particle that ran away last step
+#pragma omp parallel num_threads(team_size()) reduction(max : max_disp2) reduction(| : any_flag) reduction(min : bad)
   {
     // Each thread takes its force phase's run, so that a particle's state stays in the
     // cache of the core that computes its forces; OpenMP's even halves moved the
@@ -1016,23 +1072,40 @@ Status System::step() {
     // any force phase has set the split, e.g. just after a checkpoint load, thread 0
     // takes all.)
     const auto [run_begin, run_end] = pair_split_.range(omp_get_thread_num(), omp_get_num_threads(), n0);
-    for (std::size_t i = run_begin; i < run_end; ++i) {
-      p_.v[i] += (h * p_.inv_mass[i]) * p_.f[i];
-      p_.w[i] += (h * p_.inv_inertia[i]) * p_.t[i];
-      p_.x[i] += dt * p_.v[i];
-      flags_[i] = 0;
-      if (p_.inv_mass[i] == 0) continue;
-      const Vec3& x = p_.x[i];
-      std::uint8_t flag = 0;
-      for (std::size_t d = 0; d < deletions_.size() && !flag; ++d)
-        if (inside(x, deletions_[d].lo, deletions_[d].hi)) flag = std::uint8_t(1 + d);
-      if (!flag && !inside(x, dlo, dhi)) flag = 255;  // also catches NaN
-      flags_[i] = flag;
-      any_flag |= flag != 0;
-      max_disp2 = std::max(max_disp2, (x - x_at_build_[i]).squaredNorm());
-    }
+    // The loop compiled twice, with and without the pending kick.
+    auto drift = [&]<bool kKickPending>() {
+      for (std::size_t i = run_begin; i < run_end; ++i) {
+        if constexpr (kKickPending) {  // the previous step's closing half kick, and its guard
+          p_.v[i] += (h * p_.inv_mass[i]) * p_.f[i];
+          p_.w[i] += (h * p_.inv_inertia[i]) * p_.t[i];
+          if (!(p_.v[i].squaredNorm() <= vmax2) || !p_.w[i].allFinite()) {
+            bad = std::min(bad, std::int64_t(i));
+            flags_[i] = 0;
+            continue;  // left as the guard found it, for the error message
+          }
+        }
+        p_.v[i] += (h * p_.inv_mass[i]) * p_.f[i];
+        p_.w[i] += (h * p_.inv_inertia[i]) * p_.t[i];
+        p_.x[i] += dt * p_.v[i];
+        flags_[i] = 0;
+        if (p_.inv_mass[i] == 0) continue;
+        const Vec3& x = p_.x[i];
+        std::uint8_t flag = 0;
+        for (std::size_t d = 0; d < deletions_.size() && !flag; ++d)
+          if (inside(x, deletions_[d].lo, deletions_[d].hi)) flag = std::uint8_t(1 + d);
+        if (!flag && !inside(x, dlo, dhi)) flag = 255;  // also catches NaN
+        flags_[i] = flag;
+        any_flag |= flag != 0;
+        max_disp2 = std::max(max_disp2, (x - x_at_build_[i]).squaredNorm());
+      }
+    };
+    if (kick_pending) drift.template operator()<true>(); else drift.template operator()<false>();
   }
   const double drifted = omp_get_wtime();
+  if (bad < std::int64_t(n0)) {
+    times_.integrate += drifted - step_start;
+    return blow_up(std::size_t(bad));  // named with the step and time it ran away in
+  }
   for (std::size_t w = 0; w < walls_.size(); ++w) wall_angle_[w] += walls_[w].motion.angular_velocity * dt;
   time_ += dt;
   ++stats_.steps;
@@ -1093,36 +1166,11 @@ Status System::step() {
   const double forces_start = omp_get_wtime();
   compute_forces();
 
-  // 5. kick and blow-up guard
-  const double kick_start = omp_get_wtime();
-  const std::size_t n = p_.size();
-  const double vmax2 = cfg_.max_speed * cfg_.max_speed;
-  std::int64_t bad = std::int64_t(n);
-#pragma omp parallel num_threads(team_size()) reduction(min : bad)
-  {
-    const auto [run_begin, run_end] = pair_split_.range(omp_get_thread_num(), omp_get_num_threads(), n);
-    for (std::size_t i = run_begin; i < run_end; ++i) {
-      p_.v[i] += (h * p_.inv_mass[i]) * p_.f[i];
-      p_.w[i] += (h * p_.inv_inertia[i]) * p_.t[i];
-      const double v2 = p_.v[i].squaredNorm();
-      if (!(v2 <= vmax2) || !p_.w[i].allFinite()) bad = std::min(bad, std::int64_t(i));
-    }
-  }
-  const double step_end = omp_get_wtime();
-  times_.integrate += (drifted - step_start) + (step_end - kick_start);
+  // 5. the closing half kick and blow-up guard (or left to the next step's first pass)
+  times_.integrate += drifted - step_start;
   times_.bookkeeping += forces_start - drifted;
   stats_.particle_steps += double(live_particles());
-  if (bad < std::int64_t(n)) {
-    const std::size_t i = std::size_t(bad);
-    std::ostringstream msg;
-    msg << "simulation became unstable at step " << stats_.steps << " (t = " << time_ << " s): particle "
-        << p_.id[i] << " at (" << p_.x[i].transpose() << ") has speed " << p_.v[i].norm()
-        << " m/s (limit " << cfg_.max_speed << " m/s)";
-    if (!p_.v[i].allFinite()) msg << " and non-finite velocity";
-    msg << "; the time step or stiffness is likely wrong for this set-up";
-    return Error{Error::Code::kNumericalFailure, "", msg.str()};
-  }
-  return Status::Ok();
+  return close ? closing_kick() : Status::Ok();
 }
 
 Status System::set_time_step(double dt) {
@@ -1134,14 +1182,6 @@ Status System::set_time_step(double dt) {
     return invalid_argument("dt", msg.str());
   }
   cfg_.dt = dt;
-  return Status::Ok();
-}
-
-Status System::run(std::int64_t steps, const std::function<bool()>& keep_going) {
-  for (std::int64_t s = 0; s < steps; ++s) {
-    if (keep_going && !keep_going()) return Status::Ok();
-    if (Status st = step(); !st.ok()) return st;
-  }
   return Status::Ok();
 }
 

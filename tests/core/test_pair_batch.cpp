@@ -78,9 +78,9 @@ TEST(PairBatch, EveryContactEqualsTheScalarLawBitForBit) {
       k.wj = vec(200);
       k.shear = c % 7 == 0 ? Vec3(Vec3::Zero()) : vec(c % 2 ? 1e-7 : 2e-5);
       if (c % 4 == 0) k.shear -= k.shear.dot(k.d.normalized()) * k.d.normalized();  // in the plane
-      const double values[PB::kValid] = {k.d.x(),  k.d.y(),  k.d.z(),  k.d.squaredNorm(), k.dv.x(), k.dv.y(),
-                                         k.dv.z(), k.wi.x(), k.wi.y(), k.wi.z(),          k.wj.x(), k.wj.y(),
-                                         k.wj.z(), k.shear.x(), k.shear.y(), k.shear.z()};
+      const Vec3 ws = k.wi + k.wj;
+      const double values[PB::kFx] = {k.d.x(), k.d.y(), k.d.z(), k.d.squaredNorm(), k.dv.x(), k.dv.y(), k.dv.z(),
+                                      ws.x(),  ws.y(),  ws.z(),  k.shear.x(),       k.shear.y(), k.shear.z()};
       for (int f = 0; f < PB::kFx; ++f) at(batch, c, PB::Field(f)) = values[f];
     }
     for (std::size_t c = kN; c < batch.capacity(); ++c)
@@ -89,7 +89,7 @@ TEST(PairBatch, EveryContactEqualsTheScalarLawBitForBit) {
 
     for (std::size_t c = 0; c < kN; ++c) {
       const Case& k = cases[c];
-      // The scalar path, as System::pair_rows computes a contact.
+      // The scalar path, as System::pair_rows computes a contact of equal spheres.
       const double r2 = k.d.squaredNorm();
       const double dist = std::sqrt(r2);
       contact::ContactGeometry g;
@@ -106,7 +106,7 @@ TEST(PairBatch, EveryContactEqualsTheScalarLawBitForBit) {
       g.r_eff = 0.5 * kR;
       g.gamma_n = law.gamma_n;
       g.i_roll = 0;
-      g.v_rel = k.dv - (g.radius_i * k.wi + g.radius_j * k.wj).cross(g.normal);
+      g.v_rel = k.dv - (g.radius_i * (k.wi + k.wj)).cross(g.normal);
       g.w_rel = k.wi - k.wj;
       Vec3 shear = k.shear, roll = Vec3::Zero();
       std::uint8_t bridge = 0;

@@ -172,6 +172,29 @@ TEST(Determinism, SameInputGivesTheSameTrajectoryAtOneAndAtTwoThreads) {
   EXPECT_EQ(a->particles().w, b->particles().w);
 }
 
+// run() makes each step's closing half kick in the next step's first pass (one pass
+// over the particles less per step); the operations and their order are unchanged, so
+// the trajectory must equal that of single steps bit for bit, at one thread and two.
+TEST(Integrator, RunFusesTheKicksWithoutChangingTheTrajectory) {
+  for (int threads : {1, 2}) {
+    auto fused = gas(threads, 0.5, 0.4, 300, 0.05);
+    auto single = gas(threads, 0.5, 0.4, 300, 0.05);
+    auto watched = gas(threads, 0.5, 0.4, 300, 0.05);
+    ASSERT_TRUE(fused->run(3000).ok());
+    for (int s = 0; s < 3000; ++s) ASSERT_TRUE(single->step().ok());
+    int calls = 0;
+    ASSERT_TRUE(watched->run(3000, [&] { return ++calls > 0; }).ok());  // a callback: steps one by one
+    EXPECT_EQ(calls, 3000);
+    for (const System* other : {single.get(), watched.get()}) {
+      EXPECT_EQ(fused->step_count(), other->step_count()) << threads;
+      EXPECT_EQ(fused->particles().x, other->particles().x) << threads;
+      EXPECT_EQ(fused->particles().v, other->particles().v) << threads;
+      EXPECT_EQ(fused->particles().w, other->particles().w) << threads;
+      EXPECT_EQ(fused->particles().f, other->particles().f) << threads;
+    }
+  }
+}
+
 // The step's time accounting (core_bench prints it): each thread's share of the force
 // phase is its busy and waiting time from its start to the phase's end, so the shares
 // summed over the threads cannot exceed threads x the phase's wall time, and on one
@@ -348,11 +371,19 @@ TEST(BlowUp, RunawaySpeedStopsTheRunNamingStepAndParticle) {
   // than 1 m/s.
   ASSERT_TRUE(sys->add_particle(Vec3(0, 0, 0), Vec3::Zero(), 0.5e-3).ok());
   ASSERT_TRUE(sys->add_particle(Vec3(0.1e-3, 0, 0), Vec3::Zero(), 0.5e-3).ok());
-  const Status st = sys->run(1000);
+  const Status st = sys->run(1000);  // the guard runs in the next step's first pass
   ASSERT_FALSE(st.ok());
   EXPECT_EQ(st.error().code, Error::Code::kNumericalFailure);
-  EXPECT_NE(st.error().message.find("step 1"), std::string::npos) << st.error().message;
+  EXPECT_NE(st.error().message.find("step 1 "), std::string::npos) << st.error().message;
   EXPECT_NE(st.error().message.find("particle"), std::string::npos);
+  // Single steps (the guard at the end of each) name the same step, particle and speed.
+  auto again = test::make(c);
+  ASSERT_TRUE(again->add_particle(Vec3(0, 0, 0), Vec3::Zero(), 0.5e-3).ok());
+  ASSERT_TRUE(again->add_particle(Vec3(0.1e-3, 0, 0), Vec3::Zero(), 0.5e-3).ok());
+  Status single = Status::Ok();
+  for (int s = 0; s < 1000 && single.ok(); ++s) single = again->step();
+  ASSERT_FALSE(single.ok());
+  EXPECT_EQ(single.error().message, st.error().message);
 }
 
 TEST(Insertion, InsertsAtTheRateWithoutOverlapsAndOutletWeighsWhatLeaves) {

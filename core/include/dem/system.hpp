@@ -161,7 +161,11 @@ class System {
   }
   // Changes the time step (checked against the shortest contact time, as at set-up).
   Status set_time_step(double dt);
-  // Runs `steps` steps; stops early (OK) when `keep_going` returns false.
+  // Runs `steps` steps; stops early (OK) when `keep_going` returns false. Without a
+  // `keep_going`, each step's closing half kick is made in the same pass over the
+  // particles as the next step's opening one (the same operations in the same order, so
+  // the same results bit for bit as `steps` calls of step(), one pass over the particles
+  // less per step); the state is whole again when run() returns.
   Status run(std::int64_t steps, const std::function<bool()>& keep_going = {});
 
   // State.
@@ -235,6 +239,14 @@ class System {
                        std::size_t n_before);
   bool wall_list_expired(std::size_t w) const;
   void compute_forces();
+  // One step. `kick_pending`: the previous step left its closing half kick to this step's
+  // first pass; `close`: this step makes its own closing half kick (else it leaves it
+  // to the next).
+  Status advance(bool kick_pending, bool close);
+  // The closing half kick and the blow-up guard, as a pass of their own.
+  Status closing_kick();
+  // The error naming the step, time and particle i that ran away.
+  Error blow_up(std::size_t i) const;
   template <contact::RollingModel kRoll, bool kBridge, bool kUniform> void force_phase();
   // Rows [row_begin, row_end) of a thread whose run of particles is [own_begin, own_end).
   template <contact::RollingModel kRoll, bool kBridge, bool kUniform>

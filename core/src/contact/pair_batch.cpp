@@ -70,10 +70,10 @@ DEM_AVX2 V dot3(V ax, V ay, V az, V bx, V by, V bz) { return add(add(mul(ax, bx)
     const V overlap = sub(rsum, dist);
     const V valid = _mm256_cmp_pd(overlap, zero, _CMP_NLE_UQ);  // not (overlap <= 0)
     const V arm = sub(radius, mul(half, overlap));
-    // v_rel = (v_i − v_j) − (R_i ω_i + R_j ω_j) × n
-    const V ax = add(mul(arm, in(g, PairBatch::kWix)), mul(arm, in(g, PairBatch::kWjx)));
-    const V ay = add(mul(arm, in(g, PairBatch::kWiy)), mul(arm, in(g, PairBatch::kWjy)));
-    const V az = add(mul(arm, in(g, PairBatch::kWiz)), mul(arm, in(g, PairBatch::kWjz)));
+    // v_rel = (v_i − v_j) − (R (ω_i + ω_j)) × n
+    const V ax = mul(arm, in(g, PairBatch::kWx));
+    const V ay = mul(arm, in(g, PairBatch::kWy));
+    const V az = mul(arm, in(g, PairBatch::kWz));
     const V vrx = sub(in(g, PairBatch::kVx), sub(mul(ay, nz), mul(az, ny)));
     const V vry = sub(in(g, PairBatch::kVy), sub(mul(az, nx), mul(ax, nz)));
     const V vrz = sub(in(g, PairBatch::kVz), sub(mul(ax, ny), mul(ay, nx)));

@@ -42,8 +42,7 @@ class PairBatch {
     kDx, kDy, kDz,      // in: x_i − x_j
     kR2,                // in: |x_i − x_j|²
     kVx, kVy, kVz,      // in: v_i − v_j
-    kWix, kWiy, kWiz,   // in: ω_i
-    kWjx, kWjy, kWjz,   // in: ω_j
+    kWx, kWy, kWz,      // in: ω_i + ω_j (equal lever arms: (R ω_i + R ω_j) = R (ω_i + ω_j))
     kSx, kSy, kSz,      // in: tangential spring; out: updated spring
     kFx, kFy, kFz,      // out: force on i
     kTx, kTy, kTz,      // out: torque on i (the partner's is the same: equal radii)
