@@ -122,6 +122,16 @@ bool wanted(const Options& o, const std::string& name) {
   return o.only.empty() || std::find(o.only.begin(), o.only.end(), name) != o.only.end();
 }
 
+// How a repose heap ended: settled after how long, or the kinetic energy it still had.
+std::string settling(std::map<std::string, double>& m) {
+  char text[96];
+  if (m["settled"] == 1)
+    std::snprintf(text, sizeof text, "settled in %.2f s", m["settle_time_s"]);
+  else
+    std::snprintf(text, sizeof text, "NOT settled (KE %.2g m g d)", m["kinetic_energy_rel"]);
+  return text;
+}
+
 std::string num(double v) {
   std::ostringstream s;
   s << v;
@@ -140,9 +150,9 @@ int checks(const Options& o) {
         auto m = scalars(*r);
         angle.push_back(m["repose_angle_deg"]);
         porosity.push_back(m["porosity"]);
-        std::printf("repose_adhesion  F=%-7g seed %d angle %6.2f +- %5.2f deg  porosity %.4f  heap %4.0f  wall %.0f s\n", f,
-                    k + 1, m["repose_angle_deg"], m["repose_angle_spread_deg"], m["porosity"], m["heap_particles"],
-                    r->provenance().wall_seconds());
+        std::printf("repose_adhesion  F=%-7g seed %d angle %6.2f +- %5.2f deg  porosity %.4f  heap %4.0f  %s  wall %.0f s\n",
+                    f, k + 1, m["repose_angle_deg"], m["repose_angle_spread_deg"], m["porosity"], m["heap_particles"],
+                    settling(m).c_str(), r->provenance().wall_seconds());
         std::fflush(stdout);
       }
       if (angle.size() > 1)
@@ -157,9 +167,9 @@ int checks(const Options& o) {
       auto r = run(spec_of(v1::REPOSE, "quick"), o, {"rolling_friction=" + num(mu)});
       if (!r.ok()) continue;
       auto m = scalars(*r);
-      std::printf("repose_rolling   mu_r=%-4g angle %6.2f +- %5.2f deg  porosity %.4f  heap %4.0f  wall %.0f s\n", mu,
+      std::printf("repose_rolling   mu_r=%-4g angle %6.2f +- %5.2f deg  porosity %.4f  heap %4.0f  %s  wall %.0f s\n", mu,
                   m["repose_angle_deg"], m["repose_angle_spread_deg"], m["porosity"], m["heap_particles"],
-                  r->provenance().wall_seconds());
+                  settling(m).c_str(), r->provenance().wall_seconds());
       std::fflush(stdout);
     }
   }

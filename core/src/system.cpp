@@ -524,6 +524,10 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
   std::uint32_t* __restrict entry = batch.entry.data();
   std::uint32_t* __restrict row_end_count = batch.row_end.data();
   constexpr std::size_t G = PB::kGroup;  // field f of a contact at contact(c)[f * G]
+  // The batch's storage through a local pointer: its address would otherwise be reloaded
+  // from the batch after every byte store (a byte may alias anything).
+  double* __restrict batch_data = batch.group(0);
+  auto contact = [batch_data](std::size_t c) { return batch_data + c / G * PB::kGroupDoubles + c % G; };
   // A contact that ended drops its history, and its slot goes back to zero (a gather
   // adds every slot of the particle it completes).
   auto end_contact = [&](std::uint32_t k) {
@@ -551,7 +555,7 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
         const Vec3 d = xi - x[partner[k]];
         const double r2 = d.squaredNorm();
         const unsigned in_range = !(r2 >= range2);
-        double* e = batch.contact(n);
+        double* e = contact(n);
         e[PB::kDx * G] = d.x(), e[PB::kDy * G] = d.y(), e[PB::kDz * G] = d.z(), e[PB::kR2 * G] = r2;
         entry[n] = k;
         n += in_range;
@@ -567,7 +571,7 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
         const Vec3 dv = vi - v[j];
         const Vec3 ws = wi + w[j];
         const Vec3& s = shear[k];
-        double* e = batch.contact(c);
+        double* e = contact(c);
         e[PB::kVx * G] = dv.x(), e[PB::kVy * G] = dv.y(), e[PB::kVz * G] = dv.z();
         e[PB::kWx * G] = ws.x(), e[PB::kWy * G] = ws.y(), e[PB::kWz * G] = ws.z();
         e[PB::kSx * G] = s.x(), e[PB::kSy * G] = s.y(), e[PB::kSz * G] = s.z();
@@ -583,9 +587,9 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
     }
     // (2) the last group of four is padded with copies of the first contact.
     if (n > 0) {
-      const double* first = batch.contact(0);
+      const double* first = contact(0);
       for (std::size_t c = n; c % G != 0; ++c)
-        for (std::size_t field = 0; field < PB::kFieldCount; ++field) batch.contact(c)[field * G] = first[field * G];
+        for (std::size_t field = 0; field < PB::kFieldCount; ++field) contact(c)[field * G] = first[field * G];
       contact::evaluate_pair_batch(law, batch, n);
     }
     // (3)
@@ -594,7 +598,7 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
       Vec3 f_i = Vec3::Zero(), t_i = Vec3::Zero();
       for (const std::size_t c_end = row_end_count[r - batch_first]; c < c_end; ++c) {
         const std::uint32_t k = entry[c];
-        const double* e = batch.contact(c);
+        const double* e = contact(c);
         if (e[PB::kValid * G] == 0) {
           if (active[k]) end_contact(k);
           continue;
@@ -1031,12 +1035,23 @@ Status System::closing_kick() {
 #pragma omp parallel num_threads(team_size()) reduction(min : bad)
   {
     const auto [run_begin, run_end] = pair_split_.range(omp_get_thread_num(), omp_get_num_threads(), n);
+    // As in the drift pass (advance()): restrict pointers, the new state tested in
+    // registers before the stores.
+    Vec3* __restrict v = p_.v.data();
+    Vec3* __restrict w = p_.w.data();
+    const Vec3* __restrict f = p_.f.data();
+    const Vec3* __restrict t = p_.t.data();
+    const double* __restrict inv_mass = p_.inv_mass.data();
+    const double* __restrict inv_inertia = p_.inv_inertia.data();
+    std::int64_t first_bad = bad;
     for (std::size_t i = run_begin; i < run_end; ++i) {
-      p_.v[i] += (h * p_.inv_mass[i]) * p_.f[i];
-      p_.w[i] += (h * p_.inv_inertia[i]) * p_.t[i];
-      const double v2 = p_.v[i].squaredNorm();
-      if (!(v2 <= vmax2) || !p_.w[i].allFinite()) bad = std::min(bad, std::int64_t(i));
+      const Vec3 vi = v[i] + (h * inv_mass[i]) * f[i];
+      const Vec3 wi = w[i] + (h * inv_inertia[i]) * t[i];
+      v[i] = vi;
+      w[i] = wi;
+      if (!(vi.squaredNorm() <= vmax2) || !wi.allFinite()) first_bad = std::min(first_bad, std::int64_t(i));
     }
+    bad = std::min(bad, first_bad);
   }
   times_.integrate += omp_get_wtime() - start;
   if (bad < std::int64_t(n)) return blow_up(std::size_t(bad));
@@ -1072,32 +1087,60 @@ Status System::advance(bool kick_pending, bool close) {
     // any force phase has set the split, e.g. just after a checkpoint load, thread 0
     // takes all.)
     const auto [run_begin, run_end] = pair_split_.range(omp_get_thread_num(), omp_get_num_threads(), n0);
-    // The loop compiled twice, with and without the pending kick.
+    // The loop compiled twice, with and without the pending kick. Its arrays are reached
+    // through local restrict pointers and its sums are locals: a store to flags (a byte,
+    // which may alias anything) would otherwise make the compiler reload every array's
+    // address, and the region's reduction variables, reached by reference, after it.
     auto drift = [&]<bool kKickPending>() {
+      Vec3* __restrict x = p_.x.data();
+      Vec3* __restrict v = p_.v.data();
+      Vec3* __restrict w = p_.w.data();
+      const Vec3* __restrict f = p_.f.data();
+      const Vec3* __restrict t = p_.t.data();
+      const double* __restrict inv_mass = p_.inv_mass.data();
+      const double* __restrict inv_inertia = p_.inv_inertia.data();
+      const Vec3* __restrict x_build = x_at_build_.data();
+      std::uint8_t* __restrict flags = flags_.data();
+      const std::size_t deletion_count = deletions_.size();
+      const DeletionSpec* deletions = deletions_.data();
+      double disp2 = 0;
+      int flagged = 0;
+      std::int64_t first_bad = bad;
       for (std::size_t i = run_begin; i < run_end; ++i) {
+        // The state is updated in registers and stored once: reading back a vector just
+        // stored would stall on the store.
+        const double kick = h * inv_mass[i], spin_kick = h * inv_inertia[i];
+        Vec3 vi = v[i], wi = w[i];
         if constexpr (kKickPending) {  // the previous step's closing half kick, and its guard
-          p_.v[i] += (h * p_.inv_mass[i]) * p_.f[i];
-          p_.w[i] += (h * p_.inv_inertia[i]) * p_.t[i];
-          if (!(p_.v[i].squaredNorm() <= vmax2) || !p_.w[i].allFinite()) {
-            bad = std::min(bad, std::int64_t(i));
-            flags_[i] = 0;
+          vi += kick * f[i];
+          wi += spin_kick * t[i];
+          if (!(vi.squaredNorm() <= vmax2) || !wi.allFinite()) {
+            v[i] = vi;
+            w[i] = wi;
+            first_bad = std::min(first_bad, std::int64_t(i));
+            flags[i] = 0;
             continue;  // left as the guard found it, for the error message
           }
         }
-        p_.v[i] += (h * p_.inv_mass[i]) * p_.f[i];
-        p_.w[i] += (h * p_.inv_inertia[i]) * p_.t[i];
-        p_.x[i] += dt * p_.v[i];
-        flags_[i] = 0;
-        if (p_.inv_mass[i] == 0) continue;
-        const Vec3& x = p_.x[i];
+        vi += kick * f[i];
+        wi += spin_kick * t[i];
+        const Vec3 xi = x[i] + dt * vi;
+        v[i] = vi;
+        w[i] = wi;
+        x[i] = xi;
+        flags[i] = 0;
+        if (inv_mass[i] == 0) continue;
         std::uint8_t flag = 0;
-        for (std::size_t d = 0; d < deletions_.size() && !flag; ++d)
-          if (inside(x, deletions_[d].lo, deletions_[d].hi)) flag = std::uint8_t(1 + d);
-        if (!flag && !inside(x, dlo, dhi)) flag = 255;  // also catches NaN
-        flags_[i] = flag;
-        any_flag |= flag != 0;
-        max_disp2 = std::max(max_disp2, (x - x_at_build_[i]).squaredNorm());
+        for (std::size_t d = 0; d < deletion_count && !flag; ++d)
+          if (inside(xi, deletions[d].lo, deletions[d].hi)) flag = std::uint8_t(1 + d);
+        if (!flag && !inside(xi, dlo, dhi)) flag = 255;  // also catches NaN
+        flags[i] = flag;
+        flagged |= flag != 0;
+        disp2 = std::max(disp2, (xi - x_build[i]).squaredNorm());
       }
+      max_disp2 = std::max(max_disp2, disp2);
+      any_flag |= flagged;
+      bad = std::min(bad, first_bad);
     };
     if (kick_pending) drift.template operator()<true>(); else drift.template operator()<false>();
   }
