@@ -1,10 +1,15 @@
 // thread_scaling_probe: how much a second thread adds on this machine, for work that
-// needs no memory (dependent floating-point chains in registers) and for work that
-// streams memory (a triad over arrays far larger than the cache). A DEM step sits
-// between the two. When the machine's two "cores" are two hardware threads of one
-// physical core (a virtual machine may not say so), register-bound work gains little
-// from the second thread and memory-bound work more; on two real cores both gain ~2x.
-// That bounds what any code, ours or LIGGGHTS, can gain from its second thread here.
+// needs no memory (floating-point chains in registers) and for work that streams memory
+// (a triad over arrays far larger than the cache). A DEM step sits between the two.
+//
+// The register-bound work is measured twice. With few independent chains it is bound by
+// the latency of each operation: it leaves most of the core's floating-point units idle,
+// so it gains ~2x from a second thread even when the machine's two "cores" are two
+// hardware threads of one physical core (a virtual machine need not say so). With many
+// chains it keeps the units busy: on two real cores it still gains ~2x, on two hardware
+// threads of one core it gains next to nothing, as both threads share the same units.
+// Code that keeps the units busy (a vectorised contact law) gains less from a hardware
+// thread than code that waits (on latency, branches, memory), such as most of LIGGGHTS.
 //
 // Usage: thread_scaling_probe [seconds per measurement = 2]
 // Each figure is the best of 3 runs of about that length; the speed-up is the work done
@@ -21,8 +26,10 @@ namespace {
 
 double now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
-// Eight independent multiply-add chains per thread (enough to keep the FP units busy
-// without memory traffic); returns the chain operations per second over all threads.
+// kChains independent multiply-add chains per thread, without memory traffic: 8 are
+// bound by the operations' latency, 48 by the floating-point units' throughput; returns
+// the chain operations per second over all threads.
+template <int kChains>
 double register_rate(int threads, double seconds) {
   double best = 0;
   for (int rep = 0; rep < 3; ++rep) {
@@ -30,13 +37,13 @@ double register_rate(int threads, double seconds) {
     const double t0 = now();
 #pragma omp parallel num_threads(threads) reduction(+ : total)
     {
-      double a[8];
-      for (int k = 0; k < 8; ++k) a[k] = 1.0 + 1e-9 * (k + omp_get_thread_num());
+      double a[kChains];
+      for (int k = 0; k < kChains; ++k) a[k] = 1.0 + 1e-9 * (k + omp_get_thread_num());
       long long ops = 0;
       while (now() - t0 < seconds) {
         for (int it = 0; it < 100000; ++it)
-          for (int k = 0; k < 8; ++k) a[k] = a[k] * 0.9999999 + 1e-7;
-        ops += 800000;
+          for (int k = 0; k < kChains; ++k) a[k] = a[k] * 0.9999999 + 1e-7;
+        ops += 100000LL * kChains;
       }
       double sum = 0;
       for (double v : a) sum += v;
@@ -85,10 +92,15 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "usage: thread_scaling_probe [seconds per measurement > 0]\n");
     return 2;
   }
-  const double r1 = register_rate(1, seconds), r2 = register_rate(2, seconds);
+  const double r1 = register_rate<8>(1, seconds), r2 = register_rate<8>(2, seconds);
+  const double u1 = register_rate<48>(1, seconds), u2 = register_rate<48>(2, seconds);
   const double m1 = memory_rate(1, seconds), m2 = memory_rate(2, seconds);
-  std::printf("register-bound: 1 thread %.3e op/s, 2 threads %.3e op/s, speed-up %.2f\n", r1, r2, r2 / r1);
-  std::printf("memory-bound:   1 thread %.3e B/s, 2 threads %.3e B/s, speed-up %.2f\n", m1, m2, m2 / m1);
-  std::printf("register_speedup=%.2f memory_speedup=%.2f\n", r2 / r1, m2 / m1);
+  std::printf("register-bound, latency (8 chains):     1 thread %.3e op/s, 2 threads %.3e op/s, speed-up %.2f\n", r1, r2,
+              r2 / r1);
+  std::printf("register-bound, throughput (48 chains): 1 thread %.3e op/s, 2 threads %.3e op/s, speed-up %.2f\n", u1,
+              u2, u2 / u1);
+  std::printf("memory-bound:                           1 thread %.3e B/s, 2 threads %.3e B/s, speed-up %.2f\n", m1, m2,
+              m2 / m1);
+  std::printf("register_speedup=%.2f throughput_speedup=%.2f memory_speedup=%.2f\n", r2 / r1, u2 / u1, m2 / m1);
   return 0;
 }
