@@ -1128,9 +1128,11 @@ Status System::advance(bool kick_pending, bool close) {
         v[i] = vi;
         w[i] = wi;
         x[i] = xi;
-        flags[i] = 0;
-        if (inv_mass[i] == 0) continue;
         std::uint8_t flag = 0;
+        if (inv_mass[i] == 0) {  // removed: neither weighed nor lost again
+          flags[i] = flag;
+          continue;
+        }
         for (std::size_t d = 0; d < deletion_count && !flag; ++d)
           if (inside(xi, deletions[d].lo, deletions[d].hi)) flag = std::uint8_t(1 + d);
         if (!flag && !inside(xi, dlo, dhi)) flag = 255;  // also catches NaN

@@ -92,7 +92,7 @@ const std::vector<PresetValues>& presets() {
         {"transient_revolutions", "8"}, {"steady_windows", "4"}},
        {{"table_diameter", "0.08"}, {"funnel_outlet_diameter", "0.01"}, {"funnel_top_diameter", "0.03"},
         {"funnel_height", "0.08"}, {"pour_rate", "10000"}, {"max_particles", "60000"}, {"sim_time", "6"},
-        {"settle_time_max", "0.5"}}},
+        {"settle_time_max", "1.5"}}},
       {"quick",
        {{"particle_diameter", "0.003"}},
        {{"feeder_length", "0.215"}, {"fill_time", "0.08"}, {"prefill_fraction", "0.6"},
@@ -101,7 +101,10 @@ const std::vector<PresetValues>& presets() {
         {"transient_revolutions", "2"}, {"steady_windows", "3"}},
        {{"table_diameter", "0.09"}, {"funnel_outlet_diameter", "0.018"}, {"funnel_top_diameter", "0.054"},
         {"funnel_height", "0.09"}, {"pour_rate", "4000"}, {"max_particles", "8000"}, {"sim_time", "2"},
-        {"settle_time_max", "0.5"}}},
+        // A heap of spheres without rolling resistance creeps for long after the pour:
+        // 0.5 s left all three quick seeds above the threshold (kinetic energy 2e-4 to
+        // 1.5e-3 m g d), 1.5 s settled one and brought the others to 1.3e-4 and 2.4e-4.
+        {"settle_time_max", "1.5"}}},
       {"test",
        {{"particle_diameter", "0.006"}, {"dt_fraction", "0.1"}},
        {{"feeder_length", "0.215"}, {"fill_time", "0.04"}, {"prefill_fraction", "0.6"},
