@@ -527,7 +527,7 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
   // The batch's storage through a local pointer: its address would otherwise be reloaded
   // from the batch after every byte store (a byte may alias anything).
   double* __restrict batch_data = batch.group(0);
-  auto contact = [batch_data](std::size_t c) { return batch_data + c / G * PB::kGroupDoubles + c % G; };
+  auto contact = [batch_data](std::size_t c) { return PB::contact_in(batch_data, c); };
   // A contact that ended drops its history, and its slot goes back to zero (a gather
   // adds every slot of the particle it completes).
   auto end_contact = [&](std::uint32_t k) {
@@ -994,6 +994,11 @@ void System::remove_particle(std::size_t i) {
 // ---------------------------------------------------------------- time loop
 
 namespace {
+// The blow-up guard's test of a particle's new velocity and spin (true for NaN speeds).
+inline bool ran_away(const Vec3& v, const Vec3& w, double vmax2) {
+  return !(v.squaredNorm() <= vmax2) || !w.allFinite();
+}
+
 // Inside a closed box; false for NaN coordinates.
 inline bool inside(const Vec3& x, const Vec3& lo, const Vec3& hi) {
   return x.x() >= lo.x() && x.x() <= hi.x() && x.y() >= lo.y() && x.y() <= hi.y() && x.z() >= lo.z() &&
@@ -1049,7 +1054,7 @@ Status System::closing_kick() {
       const Vec3 wi = w[i] + (h * inv_inertia[i]) * t[i];
       v[i] = vi;
       w[i] = wi;
-      if (!(vi.squaredNorm() <= vmax2) || !wi.allFinite()) first_bad = std::min(first_bad, std::int64_t(i));
+      if (ran_away(vi, wi, vmax2)) first_bad = std::min(first_bad, std::int64_t(i));
     }
     bad = std::min(bad, first_bad);
   }
@@ -1114,7 +1119,7 @@ Status System::advance(bool kick_pending, bool close) {
         if constexpr (kKickPending) {  // the previous step's closing half kick, and its guard
           vi += kick * f[i];
           wi += spin_kick * t[i];
-          if (!(vi.squaredNorm() <= vmax2) || !wi.allFinite()) {
+          if (ran_away(vi, wi, vmax2)) {
             v[i] = vi;
             w[i] = wi;
             first_bad = std::min(first_bad, std::int64_t(i));

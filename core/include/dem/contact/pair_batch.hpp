@@ -71,7 +71,9 @@ class PairBatch {
   }
   std::size_t capacity() const { return cap_; }
   // Contact c's values: field f at contact(c)[f * kGroup].
-  double* contact(std::size_t c) { return data_.data() + c / kGroup * kGroupDoubles + c % kGroup; }
+  double* contact(std::size_t c) { return contact_in(data_.data(), c); }
+  // The same, from the storage's address (group(0)) held by the caller.
+  static double* contact_in(double* data, std::size_t c) { return data + c / kGroup * kGroupDoubles + c % kGroup; }
   // Group g (contacts 4g .. 4g+3): field f's four values at group(g) + f * kGroup.
   double* group(std::size_t g) { return data_.data() + g * kGroupDoubles; }
 
