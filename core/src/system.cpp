@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <new>
 #include <sstream>
 
 #include "dem/contact/kernels.hpp"
@@ -521,8 +522,8 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
   Vec3* __restrict slot_torque_neg = pairs_.slot_torque_neg.data();
   const std::uint32_t* __restrict first_row = pairs_.first_row.data();
   const Vec3 g_accel = cfg_.gravity;
-  std::uint32_t* __restrict entry = batch.entry.data();
-  std::uint32_t* __restrict row_end_count = batch.row_end.data();
+  std::uint32_t* __restrict entry = batch.entry();
+  std::uint32_t* __restrict row_end_count = batch.row_end();
   constexpr std::size_t G = PB::kGroup;  // field f of a contact at contact(c)[f * G]
   // The batch's storage through a local pointer: its address would otherwise be reloaded
   // from the batch after every byte store (a byte may alias anything).
@@ -770,14 +771,28 @@ void System::force_phase() {
       bounds[std::size_t(t)] = n > 0 ? double(pairs_.row_range(t, t_count).first) / double(n) : 0.0;
     pair_split_.reset(bounds);
   }
-  // The batch kernel computes the common model only; its batches are sized here, outside
-  // the parallel region, so that no step allocates once the lists have settled.
+  // The batch kernel computes the common model only. When a batch must grow (batches
+  // never shrink, so no step allocates once the lists have settled), each thread sizes its
+  // own, so that its pages are first touched by the core that uses them.
   constexpr bool kBatchable = kRoll == RollingModel::kNone && !kBridge && kUniform;
   const bool batched = kBatchable && cfg_.vector_pair_kernel && contact::pair_batch_available();
   if (batched) {
+    const std::size_t size = contact::PairBatch::capacity_for(pairs_.longest_row());
     if (pair_batches_.size() < std::size_t(t_count)) pair_batches_.resize(std::size_t(t_count));
-    const std::size_t longest = pairs_.longest_row();
-    for (contact::PairBatch& b : pair_batches_) b.reserve(contact::PairBatch::capacity_for(longest));
+    bool grow = false;
+    for (const contact::PairBatch& b : pair_batches_) grow |= b.capacity() < size;
+    if (grow) {
+      bool failed = false;
+#pragma omp parallel num_threads(t_count) reduction(|| : failed)
+      try {
+        pair_batches_[std::size_t(omp_get_thread_num())].reserve(size);
+      } catch (const std::bad_alloc&) {
+        failed = true;  // an exception must not leave the parallel region
+      }
+      if (failed) throw std::bad_alloc();
+      for (contact::PairBatch& b : pair_batches_)  // a region given fewer threads
+        if (b.capacity() < size) b.reserve(size);
+    }
   }
   std::int64_t overflow = 0;
   if (thread_done_.size() < std::size_t(t_count)) thread_done_.resize(std::size_t(t_count));

@@ -12,7 +12,27 @@
 #include <immintrin.h>
 #endif
 
+#include <cstring>
+#include <new>
+
 namespace dem::contact {
+
+void PairBatch::reserve(std::size_t n) {
+  const std::size_t cap = (n + kGroup - 1) / kGroup * kGroup;
+  if (cap <= cap_) return;
+  constexpr std::size_t kPage = 4096;
+  const std::size_t field_bytes = cap * kFieldCount * sizeof(double);
+  const std::size_t bytes = (field_bytes + 2 * cap * sizeof(std::uint32_t) + kPage - 1) / kPage * kPage;
+  void* block = std::aligned_alloc(kPage, bytes);
+  if (!block) throw std::bad_alloc();
+  std::memset(block, 0, bytes);  // zeros, and the first touch of its pages by this thread
+  block_.reset(block);
+  cap_ = cap;
+  data_ = static_cast<double*>(block);
+  entry_ = reinterpret_cast<std::uint32_t*>(static_cast<char*>(block) + field_bytes);
+  row_end_ = entry_ + cap;
+}
+
 
 #if defined(__x86_64__)
 

@@ -12,7 +12,8 @@
 // result bit for bit as the scalar law (a test checks it on whole runs).
 #include <cstddef>
 #include <cstdint>
-#include <vector>
+#include <cstdlib>
+#include <memory>
 
 #include "dem/contact/params.hpp"
 
@@ -59,30 +60,33 @@ class PairBatch {
   static constexpr std::size_t kGroupDoubles = kGroup * kFieldCount;
 
   // Room for n contacts and n rows; grows (never shrinks), so that steady runs do not
-  // allocate.
-  void reserve(std::size_t n) {
-    const std::size_t cap = (n + kGroup - 1) / kGroup * kGroup;
-    if (cap > cap_) {
-      cap_ = cap;
-      data_.assign(cap_ * kFieldCount, 0.0);
-      entry.assign(cap_, 0);
-      row_end.assign(cap_, 0);
-    }
-  }
+  // allocate. Call it from the thread that will use the batch: the pages are first
+  // touched there.
+  void reserve(std::size_t n);
   std::size_t capacity() const { return cap_; }
   // Contact c's values: field f at contact(c)[f * kGroup].
-  double* contact(std::size_t c) { return contact_in(data_.data(), c); }
+  double* contact(std::size_t c) { return contact_in(data_, c); }
   // The same, from the storage's address (group(0)) held by the caller.
   static double* contact_in(double* data, std::size_t c) { return data + c / kGroup * kGroupDoubles + c % kGroup; }
   // Group g (contacts 4g .. 4g+3): field f's four values at group(g) + f * kGroup.
-  double* group(std::size_t g) { return data_.data() + g * kGroupDoubles; }
-
-  std::vector<std::uint32_t> entry;    // per contact: its pair-list entry
-  std::vector<std::uint32_t> row_end;  // per row of the batch: contacts up to its end
+  double* group(std::size_t g) { return data_ + g * kGroupDoubles; }
+  std::uint32_t* entry() { return entry_; }      // per contact: its pair-list entry
+  std::uint32_t* row_end() { return row_end_; }  // per row of the batch: contacts up to its end
 
  private:
+  struct FreeBlock {
+    void operator()(void* p) const { std::free(p); }
+  };
+  // One block of whole pages holds the fields, then the entries, then the row ends. Each
+  // thread's batch has pages of its own: when two batches shared a page, the hardware
+  // prefetcher of the core running through the end of one pulled in the start of the
+  // other, and every batch the second thread filled began by taking those lines back
+  // (its rows ran 25-35 % slower on the 20 000-particle bed).
+  std::unique_ptr<void, FreeBlock> block_;
   std::size_t cap_ = 0;
-  std::vector<double> data_;
+  double* data_ = nullptr;
+  std::uint32_t* entry_ = nullptr;
+  std::uint32_t* row_end_ = nullptr;
 };
 
 // True where the CPU runs the AVX2 kernel (checked once).
