@@ -53,6 +53,7 @@ class Reader {
 }  // namespace
 
 Status System::save_checkpoint(const std::string& path) const {
+  sum_wall_loads();  // the loads are saved summed
   const std::string tmp = path + ".tmp";
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
@@ -166,6 +167,7 @@ Status System::load_checkpoint(const std::string& path) {
   uniform_ = uniform;
   lists_valid_ = lists_valid;
   forces_valid_ = forces_valid;
+  wall_loads_stale_ = false;  // read summed
   wall_lists_stale_ = wall_lists_stale != 0;
   return Status::Ok();
 }

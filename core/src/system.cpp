@@ -300,7 +300,26 @@ double wall_clearance(const Shape& shape, const geom::Aabb& box, const Mat3& rot
 
 }  // namespace
 
+// The walls' loads are summed from their candidates' parts when asked for, not after
+// every force phase: reading every part on one thread each step took the cache lines of
+// the other threads' candidates from their cores, which then had to take them back to
+// write the next step's parts (two threads' walls cost 50 % more than one thread's).
+void System::sum_wall_loads() const {
+  if (!wall_loads_stale_) return;
+  for (std::size_t w = 0; w < walls_.size(); ++w) {
+    WallLoad total;
+    for (const WallLoad& l : wall_load_parts_[w]) {  // in candidate order: deterministic
+      total.force += l.force;
+      total.axial_torque += l.axial_torque;
+      total.contacts += l.contacts;
+    }
+    wall_loads_[w] = total;
+  }
+  wall_loads_stale_ = false;
+}
+
 void System::rebuild_wall_list(std::size_t w, double drift) {
+  sum_wall_loads();  // before the parts are cleared
   const Wall& wall = walls_[w];
   const double margin = cfg_.skin + (cfg_.wall_margin > 0 ? cfg_.wall_margin : max_radius_);
   const double reach = cfg_.pw.reach();
@@ -338,6 +357,7 @@ void System::rebuild_wall_list(std::size_t w, double drift) {
 // bound of wall_list_expired() counts from.
 void System::carry_wall_list(std::size_t w, const std::vector<std::uint32_t>& order, std::size_t n_old_build,
                              std::size_t n_before) {
+  sum_wall_loads();  // before the parts are cleared
   const Wall& wall = walls_[w];
   const double margin = wall_list_margin_[w];
   const double reach = cfg_.pw.reach();
@@ -869,15 +889,7 @@ void System::force_phase() {
   times_.walls_busy += walls_busy;
   for (int t = 0; t < t_count; ++t) times_.end_wait += phase_end - thread_done_[std::size_t(t)];
   stats_.wall_history_overflows += overflow;
-  for (std::size_t w = 0; w < walls_.size(); ++w) {
-    WallLoad total;
-    for (const WallLoad& l : wall_load_parts_[w]) {  // in candidate order: deterministic
-      total.force += l.force;
-      total.axial_torque += l.axial_torque;
-      total.contacts += l.contacts;
-    }
-    wall_loads_[w] = total;
-  }
+  wall_loads_stale_ = true;  // summed when asked for (sum_wall_loads)
   pair_split_.rebalance();
   if (team_used > 1) {
     // Move the first run's deferred share so that its time after the barrier comes

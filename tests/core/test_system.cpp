@@ -515,6 +515,49 @@ TEST(MovingWalls, TurningPlaneDragsARestingSphereUntilItStopsSlipping) {
   EXPECT_LT(slip.norm(), 0.02 * surface.norm());
 }
 
+// A wall's load is what it takes back of the forces it exerts (Newton's third law):
+// spheres resting apart on a floor press it with their weight, sum of m g (statics). The
+// load is summed from the wall's candidates only when asked for; reading it after every
+// step or only at the end must give the same bits, on two threads (each adding its own
+// candidates' parts), and a checkpoint must keep it.
+TEST(WallLoads, RestingSpheresPressTheFloorWithTheirWeight) {
+  const double r = 0.5e-3, m = test::sphere_mass(r), g = 9.81;
+  constexpr int kSpheres = 40;
+  auto make = [&] {
+    SystemConfig c = test::base_config(2e-6);
+    c.gravity = Vec3(0, 0, -g);
+    c.threads = 2;
+    c.min_particles_per_thread = 0;
+    auto sys = test::make(c);
+    test::add_plane(*sys, Vec3::Zero(), Vec3::UnitZ());
+    for (int k = 0; k < kSpheres; ++k)  // 2 mm apart, at the overlap where k_n δ = m g
+      EXPECT_TRUE(sys->add_particle(Vec3(-0.04 + 0.002 * k, 0.001 * (k % 3), r - m * g / 7000), Vec3::Zero(), r).ok());
+    return sys;
+  };
+  auto every_step = make(), at_end = make();
+  WallLoad seen;
+  for (int s = 0; s < 3000; ++s) {
+    ASSERT_TRUE(every_step->step().ok());
+    seen = every_step->wall_load(0);
+    ASSERT_EQ(seen.contacts, kSpheres) << "step " << s;
+  }
+  ASSERT_TRUE(at_end->run(3000).ok());
+  const WallLoad last = at_end->wall_load(0);
+  EXPECT_EQ(seen.force, last.force);
+  EXPECT_EQ(seen.contacts, last.contacts);
+  EXPECT_NEAR(last.force.z(), -kSpheres * m * g, 1e-3 * kSpheres * m * g);
+  EXPECT_NEAR(last.force.x(), 0, 1e-9 * kSpheres * m * g);
+
+  const std::string path = (std::filesystem::temp_directory_path() / "dem_wall_load_test.bin").string();
+  ASSERT_TRUE(at_end->run(10).ok());
+  ASSERT_TRUE(at_end->save_checkpoint(path).ok());
+  auto resumed = make();
+  ASSERT_TRUE(resumed->load_checkpoint(path).ok());
+  EXPECT_EQ(resumed->wall_load(0).force, at_end->wall_load(0).force);
+  EXPECT_EQ(resumed->wall_load(0).contacts, kSpheres);
+  std::filesystem::remove(path);
+}
+
 TEST(Output, VtkAndCsvFilesAreWritten) {
   auto sys = gas(1, 0.5, 0.3, 20);
   const auto dir = std::filesystem::temp_directory_path();

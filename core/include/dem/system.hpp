@@ -189,7 +189,10 @@ class System {
   std::size_t contact_count() const;  // pair contacts with force last step
 
   const std::vector<Wall>& walls() const { return walls_; }
-  const WallLoad& wall_load(int wall) const { return wall_loads_[std::size_t(wall)]; }
+  const WallLoad& wall_load(int wall) const {
+    sum_wall_loads();
+    return wall_loads_[std::size_t(wall)];
+  }
   double wall_angle(int wall) const { return wall_angle_[std::size_t(wall)]; }
   // Changes a wall's rotation rate from now on (its angle so far is kept).
   void set_wall_angular_velocity(int wall, double omega) { walls_[std::size_t(wall)].motion.angular_velocity = omega; }
@@ -318,7 +321,10 @@ class System {
   std::vector<double> clearance_scratch_;         // per particle, for rebuild_wall_list
   std::vector<std::int32_t> carry_slot_scratch_;  // per old particle, for carry_wall_list
   WallList carry_list_scratch_;                  // the list being carried over
-  std::vector<WallLoad> wall_loads_;
+  // The last force phase's load on each wall, summed from wall_load_parts_ on demand.
+  mutable std::vector<WallLoad> wall_loads_;
+  mutable bool wall_loads_stale_ = false;
+  void sum_wall_loads() const;
   // Each thread's run of particles: its pair rows, its particles' walls, their integration.
   ThreadSplit pair_split_;
   // The first run has no band to finish after the barrier, so it would wait there while
