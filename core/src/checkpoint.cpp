@@ -17,8 +17,9 @@ namespace {
 
 constexpr char kMagic[8] = {'D', 'E', 'M', 'C', 'K', 'P', 'T', '\0'};
 // 3: inserters keep their skipped count; 4: pair forces in partner-ordered slots;
-// 5: wall lists carried over pair rebuilds (their margin, travel bound, clearances)
-constexpr std::uint32_t kFormatVersion = 5;
+// 5: wall lists carried over pair rebuilds (their margin, travel bound, clearances);
+// 6: the cell grid's axis order
+constexpr std::uint32_t kFormatVersion = 6;
 
 class Writer {
  public:

@@ -25,6 +25,11 @@ CellGrid CellGrid::make(const Vec3& lo, const Vec3& hi, double min_cell, std::in
   return g;
 }
 
+void CellGrid::order_axes_by(const Vec3& extent) {
+  axes = {2, 1, 0};
+  std::stable_sort(axes.begin(), axes.end(), [&](std::int8_t a, std::int8_t b) { return extent[a] > extent[b]; });
+}
+
 std::vector<std::uint32_t> PairList::cell_order(const Particles& p, const CellGrid& grid) {
   const std::size_t n = p.size();
   std::vector<std::int64_t> cell(n);
@@ -80,30 +85,33 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
   const double extra = reach + skin;
   // Row i holds the partners j > i. With the particles stored in cell order (as System
   // keeps them), j > i means j sits in i's own cell after i, or in one of the 13
-  // neighbour cells with a larger index (those after i's in the z, y, x visiting order):
+  // neighbour cells with a larger index (those after i's in the slow, mid, fast visiting
+  // order):
   // the other 13 are never visited. Within a row the partners appear in visiting order,
   // which depends only on the positions. Cell order is build()'s precondition (the cell
   // ranges index the storage); for storage in another order (a test that flips every
   // pair) all 27 cells are visited and j <= i skipped, as before this shortcut, but such
   // a list is not complete.
   const bool cell_sorted = std::is_sorted(cell_of.begin(), cell_of.end());
+  // Cell coordinates along the grid's axes, slowest first: (s, m, f).
+  const std::int32_t ns = grid.count(grid.axes[0]), nm = grid.count(grid.axes[1]), nf = grid.count(grid.axes[2]);
   auto visit_row = [&](std::size_t i, auto&& emit) {
     const Vec3 xi = p.x[i];
     const double ri = p.radius[i];
     const std::int64_t c = cell_of[i];
-    const std::int32_t cx = std::int32_t(c % grid.nx);
-    const std::int32_t cy = std::int32_t((c / grid.nx) % grid.ny);
-    const std::int32_t cz = std::int32_t(c / (std::int64_t(grid.nx) * grid.ny));
-    for (std::int32_t dz = cell_sorted ? 0 : -1; dz <= 1; ++dz) {
-      const std::int32_t z = cz + dz;
-      if (z < 0 || z >= grid.nz) continue;
-      for (std::int32_t dy = (cell_sorted && dz == 0) ? 0 : -1; dy <= 1; ++dy) {
-        const std::int32_t y = cy + dy;
-        if (y < 0 || y >= grid.ny) continue;
-        for (std::int32_t dx = (cell_sorted && dz == 0 && dy == 0) ? 0 : -1; dx <= 1; ++dx) {
-          const std::int32_t x = cx + dx;
-          if (x < 0 || x >= grid.nx) continue;
-          const std::int64_t cc = (std::int64_t(z) * grid.ny + y) * grid.nx + x;
+    const std::int32_t cf = std::int32_t(c % nf);
+    const std::int32_t cm = std::int32_t((c / nf) % nm);
+    const std::int32_t cs = std::int32_t(c / (std::int64_t(nf) * nm));
+    for (std::int32_t ds = cell_sorted ? 0 : -1; ds <= 1; ++ds) {
+      const std::int32_t s = cs + ds;
+      if (s < 0 || s >= ns) continue;
+      for (std::int32_t dm = (cell_sorted && ds == 0) ? 0 : -1; dm <= 1; ++dm) {
+        const std::int32_t m = cm + dm;
+        if (m < 0 || m >= nm) continue;
+        for (std::int32_t df = (cell_sorted && ds == 0 && dm == 0) ? 0 : -1; df <= 1; ++df) {
+          const std::int32_t f = cf + df;
+          if (f < 0 || f >= nf) continue;
+          const std::int64_t cc = (std::int64_t(s) * nm + m) * nf + f;
           std::uint32_t j = cell_start[std::size_t(cc)];
           if (cell_sorted && cc == c) j = std::uint32_t(i + 1);
           for (; j < cell_start[std::size_t(cc) + 1]; ++j) {

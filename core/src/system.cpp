@@ -217,6 +217,15 @@ void System::rebuild_lists() {
   constexpr std::int64_t kMinCellBudget = 1 << 20;
   grid_ = CellGrid::make(cfg_.domain_lo, cfg_.domain_hi, min_cell,
                          std::max<std::int64_t>(kMinCellBudget, 8 * std::int64_t(p_.size())));
+  // Cells numbered along the particles' longest extent first (not the domain's: a tall
+  // domain above a flat bed, a long barrel).
+  Vec3 p_lo = Vec3::Constant(std::numeric_limits<double>::infinity()), p_hi = -p_lo;
+  for (std::size_t i = 0; i < p_.size(); ++i) {
+    if (p_.inv_mass[i] == 0) continue;
+    p_lo = p_lo.cwiseMin(p_.x[i]);
+    p_hi = p_hi.cwiseMax(p_.x[i]);
+  }
+  if ((p_hi.array() >= p_lo.array()).all()) grid_.order_axes_by(p_hi - p_lo);
 
   // Compact away removed particles and store the rest in cell order (memory locality).
   const std::vector<std::uint32_t> order = PairList::cell_order(p_, grid_);
@@ -963,7 +972,7 @@ void System::insert_particles() {
       for (std::int32_t z = std::max(0, cz - 1); z <= std::min(g.nz - 1, cz + 1); ++z)
         for (std::int32_t y = std::max(0, cy - 1); y <= std::min(g.ny - 1, cy + 1); ++y)
           for (std::int32_t xx = std::max(0, cx - 1); xx <= std::min(g.nx - 1, cx + 1); ++xx)
-            for (std::uint32_t k : bins[std::size_t((std::int64_t(z) * g.ny + y) * g.nx + xx)]) {
+            for (std::uint32_t k : bins[std::size_t(g.index(xx, y, z))]) {
               const double rr = r + nr[k];
               if ((nx[k] - x).squaredNorm() < rr * rr) return true;
             }

@@ -11,6 +11,7 @@
 // goes to a slot and is added, in the same order, after all rows are done (through the
 // transposed list). With one thread no slot is used.
 #include <algorithm>
+#include <array>
 #include <cstdint>
 #include <utility>
 #include <vector>
@@ -20,22 +21,34 @@
 
 namespace dem {
 
-// A uniform grid of cubic cells over the domain box.
+// A uniform grid of cubic cells over the domain box. Cells are numbered along three axes,
+// the first varying slowest: (c[slow] · n[mid] + c[mid]) · n[fast] + c[fast].
 struct CellGrid {
   Vec3 lo = Vec3::Zero();
   double cell_size = 0;
   std::int32_t nx = 0, ny = 0, nz = 0;
+  // The axes (0 = x, 1 = y, 2 = z) from the slowest-varying to the fastest.
+  std::array<std::int8_t, 3> axes{2, 1, 0};
 
-  // Cells at least `min_cell` wide, never more than `max_cells` in all.
+  // Cells at least `min_cell` wide, never more than `max_cells` in all; numbered z, y, x.
   static CellGrid make(const Vec3& lo, const Vec3& hi, double min_cell, std::int64_t max_cells);
+  // Numbers the cells along the axes from the longest `extent` to the shortest (ties in
+  // the order z, y, x). Particles stored in cell order then run along the longest axis:
+  // the particles near a given one are close in index too, and a split of the index range
+  // among threads cuts through the smallest cross-section.
+  void order_axes_by(const Vec3& extent);
   std::int64_t cell_count() const { return std::int64_t(nx) * ny * nz; }
+  std::int32_t count(int axis) const { return axis == 0 ? nx : (axis == 1 ? ny : nz); }
   std::int32_t coord(double v, double origin, std::int32_t n) const {
     std::int32_t c = std::int32_t((v - origin) / cell_size);
     return c < 0 ? 0 : (c >= n ? n - 1 : c);
   }
+  std::int64_t index(std::int32_t cx, std::int32_t cy, std::int32_t cz) const {
+    const std::int32_t c[3] = {cx, cy, cz};
+    return (std::int64_t(c[axes[0]]) * count(axes[1]) + c[axes[1]]) * count(axes[2]) + c[axes[2]];
+  }
   std::int64_t cell_of(const Vec3& p) const {
-    return (std::int64_t(coord(p.z(), lo.z(), nz)) * ny + coord(p.y(), lo.y(), ny)) * nx +
-           coord(p.x(), lo.x(), nx);
+    return index(coord(p.x(), lo.x(), nx), coord(p.y(), lo.y(), ny), coord(p.z(), lo.z(), nz));
   }
 };
 
