@@ -46,12 +46,19 @@ std::set<std::pair<std::int64_t, std::int64_t>> list_pairs(const Particles& p, c
 }  // namespace
 
 // Cell-grid Verlet list = all O(N²) pairs within R_i + R_j + reach + skin (Cabana's
-// neighbour unit test does the same comparison), for a wide size distribution.
+// neighbour unit test does the same comparison), for a wide size distribution, with the
+// cells numbered in each of the six axis orders (on a grid of unequal cell counts).
 TEST(NeighbourSearch, EqualsBruteForceOnRandomPolydisperseConfigurations) {
-  for (std::uint64_t seed : {1u, 2u, 3u}) {
+  const Vec3 extents[] = {{1, 2, 3}, {1, 3, 2}, {2, 1, 3}, {2, 3, 1}, {3, 1, 2}, {3, 2, 1}};
+  for (std::uint64_t seed : {1u, 2u, 3u, 4u, 5u, 6u}) {
     Particles p = random_particles(1500, seed, 0.02, 0.2e-3, 1.0e-3);
     const double skin = 1e-4, reach = 5e-5;
-    const CellGrid grid = CellGrid::make(Vec3::Zero(), Vec3::Constant(0.02), 2 * 1.0e-3 + skin + reach, 1 << 20);
+    CellGrid grid = CellGrid::make(Vec3::Zero(), Vec3(0.02, 0.03, 0.025), 2 * 1.0e-3 + skin + reach, 1 << 20);
+    const Vec3& extent = extents[seed - 1];
+    grid.order_axes_by(extent);
+    int longest = 0;
+    extent.maxCoeff(&longest);
+    ASSERT_EQ(grid.axes[0], longest) << "the longest extent varies slowest";
     p.apply_permutation(PairList::cell_order(p, grid));
     PairList L;
     L.build(p, grid, reach, skin, std::vector<std::int32_t>(p.size(), kNewParticle), 2);
