@@ -78,10 +78,10 @@ class PairBatch {
     void operator()(void* p) const { std::free(p); }
   };
   // One block of whole pages holds the fields, then the entries, then the row ends. Each
-  // thread's batch has pages of its own: when two batches shared a page, the hardware
-  // prefetcher of the core running through the end of one pulled in the start of the
-  // other, and every batch the second thread filled began by taking those lines back
-  // (its rows ran 25-35 % slower on the 20 000-particle bed).
+  // thread's batch has pages of its own: when two batches shared a page, the second
+  // thread's rows ran 25-35 % slower on the 20 000-particle bed (most likely the
+  // prefetcher of the core running through the end of one batch pulled in the start of
+  // the other, which its thread then had to take back at every batch it filled).
   std::unique_ptr<void, FreeBlock> block_;
   std::size_t cap_ = 0;
   double* data_ = nullptr;
