@@ -312,7 +312,8 @@ double wall_clearance(const Shape& shape, const geom::Aabb& box, const Mat3& rot
 // The walls' loads are summed from their candidates' parts when asked for, not after
 // every force phase: reading every part on one thread each step took the cache lines of
 // the other threads' candidates from their cores, which then had to take them back to
-// write the next step's parts (two threads' walls cost 50 % more than one thread's).
+// write the next step's parts (on two threads the walls took 221-231 us a step with the
+// sum after every phase, 189-204 us without, on the 20 000-particle bed).
 void System::sum_wall_loads() const {
   if (!wall_loads_stale_) return;
   for (std::size_t w = 0; w < walls_.size(); ++w) {

@@ -33,7 +33,6 @@ void PairBatch::reserve(std::size_t n) {
   row_end_ = entry_ + cap;
 }
 
-
 #if defined(__x86_64__)
 
 bool pair_batch_available() {
