@@ -552,6 +552,8 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
   Vec3* __restrict slot_torque_neg = pairs_.slot_torque_neg.data();
   const std::uint32_t* __restrict first_row = pairs_.first_row.data();
   const Vec3 g_accel = cfg_.gravity;
+  const std::size_t n_particles = p_.size();
+  constexpr std::size_t kEdgeAhead = 16;
   std::uint32_t* __restrict entry = batch.entry();
   std::uint32_t* __restrict row_end_count = batch.row_end();
   constexpr std::size_t G = PB::kGroup;  // field f of a contact at contact(c)[f * G]
@@ -577,6 +579,19 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
     for (; i < row_end && n < PB::kTargetContacts && i - batch_first < cap; ++i) {
       if (n + (offsets[i + 1] - offsets[i]) + 3 > cap) break;  // the row does not fit (+3: padding)
       const Vec3 xi = x[i], vi = v[i], wi = w[i];
+      // A particle's state is first reached as the partner at a row's far end (one slab of
+      // cells ahead, an edge that moves on by about one particle a row): its lines are
+      // asked for a few particles beyond that edge, before the rows that reach them.
+      if (offsets[i + 1] > offsets[i]) {
+        const std::size_t ahead = partner[offsets[i + 1] - 1] + kEdgeAhead;
+        if (ahead < n_particles) {
+          __builtin_prefetch(&x[ahead]);
+          __builtin_prefetch(&v[ahead]);
+          __builtin_prefetch(&w[ahead]);
+          __builtin_prefetch(&f_out[ahead], 1);
+          __builtin_prefetch(&t_out[ahead], 1);
+        }
+      }
       // Every entry's geometry is written at n and kept (n advances) only if in range: no
       // branch on a test that goes either way from one entry to the next. The kinematics
       // and history are then copied for the entries kept only.
@@ -707,6 +722,7 @@ std::int64_t System::wall_candidates(std::size_t w, const Shape& shape, std::siz
   const std::uint32_t* first_row = pairs_.first_row.data();
   for (std::size_t k = k_begin; k < k_end; ++k) {
     const std::size_t i = cand[k];
+    if (k + kWallPrefetchAhead < k_end) prefetch_wall_candidate(cand[k + kWallPrefetchAhead]);
     if ((first_row[i] >= run_begin) != complete_ones) continue;
     WallLoad load;
     const double room = list.clearance[k] - surface_travel;

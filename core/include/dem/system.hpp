@@ -270,6 +270,19 @@ class System {
     }
   }
   void complete_shared_forces(std::size_t begin, std::size_t end, int team);
+  // A wall's candidates lie scattered through the particle arrays (a floor's come one
+  // column of cells at a time when the cells run along x first), so each would wait for
+  // its own cache lines: wall_candidates() asks for those of the candidate this many
+  // places ahead while it computes the current one.
+  static constexpr std::size_t kWallPrefetchAhead = 6;
+  void prefetch_wall_candidate(std::size_t i) const {
+    __builtin_prefetch(&wall_slots_[i * kWallSlots]);
+    __builtin_prefetch(&p_.x[i]);
+    __builtin_prefetch(&p_.v[i]);
+    __builtin_prefetch(&p_.w[i]);
+    __builtin_prefetch(&p_.f[i]);
+    __builtin_prefetch(&p_.t[i]);
+  }
   template <class Shape, contact::RollingModel kRoll, bool kBridge>
   std::int64_t wall_candidates(std::size_t w, const Shape& shape, std::size_t k_begin, std::size_t k_end,
                                std::size_t run_begin, bool complete_ones);
