@@ -570,12 +570,23 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
     slot_force[gather_slot[k]].setZero();
     slot_torque_neg[gather_slot[k]].setZero();
   };
+  // The forces of [row_begin, own_end) start from zero, each set just before the rows
+  // first reach it (as a partner, or as the row): a pass over them all before the rows
+  // would fetch every line once more on a bed larger than the caches.
+  std::size_t zeroed_end = row_begin;
+  auto zero_forces_to = [&](std::size_t end) {
+    for (end = std::min(end, own_end); zeroed_end < end; ++zeroed_end) {
+      f_out[zeroed_end].setZero();
+      t_out[zeroed_end].setZero();
+    }
+  };
   std::size_t i = row_begin;
   while (i < row_end) {
     // (1) whole rows, while the next fits (the batch holds kTargetContacts plus the
     // longest row, and as many rows).
     const std::size_t batch_first = i;
     std::size_t n = 0;
+    std::uint32_t last_partner = 0;  // the largest partner index of the batch's rows
     for (; i < row_end && n < PB::kTargetContacts && i - batch_first < cap; ++i) {
       if (n + (offsets[i + 1] - offsets[i]) + 3 > cap) break;  // the row does not fit (+3: padding)
       const Vec3 xi = x[i], vi = v[i], wi = w[i];
@@ -604,6 +615,7 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
         double* e = contact(n);
         e[PB::kDx * G] = d.x(), e[PB::kDy * G] = d.y(), e[PB::kDz * G] = d.z(), e[PB::kR2 * G] = r2;
         entry[n] = k;
+        last_partner = std::max(last_partner, partner[k]);
         n += in_range;
         // Bitwise, so that the compiler does not branch on in_range first.
         if (__builtin_expect((in_range ^ 1u) & unsigned(active[k] | bridge[k]), 0)) {  // contact (or bridge) ended
@@ -627,6 +639,9 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
     if (i == batch_first) {
       // A row longer than the batch (the batch is sized for the longest row, so only if
       // the list changed behind its back): the scalar law, same results.
+      std::size_t reached = i + 1;
+      for (std::uint32_t k = offsets[i]; k < offsets[i + 1]; ++k) reached = std::max<std::size_t>(reached, partner[k] + 1);
+      zero_forces_to(reached);
       pair_rows<RollingModel::kNone, false, true>(i, i + 1, own_begin, own_end);
       ++i;
       continue;
@@ -639,6 +654,7 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
       contact::evaluate_pair_batch(law, batch, n);
     }
     // (3)
+    zero_forces_to(std::max<std::size_t>(i, std::size_t(last_partner) + 1));
     std::size_t c = 0;
     for (std::size_t r = batch_first; r < i; ++r) {
       Vec3 f_i = Vec3::Zero(), t_i = Vec3::Zero();
@@ -668,6 +684,7 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
       finish_row(r, f_i, t_i, first_row[r] >= own_begin, f_out, t_out, g_accel);
     }
   }
+  zero_forces_to(own_end);  // any the rows did not reach
 }
 
 // Particles of [begin, end) whose partners' shares went to slots (those named by a row
@@ -854,11 +871,12 @@ void System::force_phase() {
     const double start = omp_get_wtime();
     const auto [run_begin, run_end] = pair_split_.range(t, team, n);
     // The partners' shares are summed into the forces of this thread's particles as its
-    // rows go, from zero.
-    for (std::size_t i = run_begin; i < run_end; ++i) {
-      p_.f[i].setZero();
-      p_.t[i].setZero();
-    }
+    // rows go, from zero (set as the rows first reach each, in the batched rows).
+    if (!batched)
+      for (std::size_t i = run_begin; i < run_end; ++i) {
+        p_.f[i].setZero();
+        p_.t[i].setZero();
+      }
     if (batched)
       pair_rows_batched(run_begin, run_end, run_begin, run_end, pair_batches_[std::size_t(t)]);
     else
