@@ -1,5 +1,7 @@
 #include "dem/pair_list.hpp"
 
+#include "dem/storage.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -74,8 +76,10 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
   const std::int64_t ncell = grid.cell_count();
 
   // Cell ranges: particles are stored sorted by cell.
-  std::vector<std::uint32_t> cell_start(std::size_t(ncell) + 1, 0);
-  std::vector<std::int64_t> cell_of(n);
+  std::vector<std::uint32_t>& cell_start = cell_start_;
+  assign_keeping(cell_start, std::size_t(ncell) + 1, 0u);
+  std::vector<std::int64_t>& cell_of = cell_of_;
+  resize_keeping(cell_of, n);
   for (std::size_t i = 0; i < n; ++i) {
     cell_of[i] = grid.cell_of(p.x[i]);
     ++cell_start[std::size_t(cell_of[i]) + 1];
@@ -126,7 +130,10 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
 
   // One search pass: blocks of rows are taken dynamically by the threads, each block
   // filling its own buffer; the buffers are then joined in row order.
-  std::vector<std::uint32_t> new_offsets(n + 1, 0);
+  // The new list is built in the arrays the build before last left (spare_*), then
+  // swapped in: the old list stays readable for the history carried over.
+  std::vector<std::uint32_t>& new_offsets = spare_offsets_;
+  assign_keeping(new_offsets, n + 1, 0u);
   constexpr std::size_t kRowsPerBlock = 1024;
   const std::size_t blocks = (n + kRowsPerBlock - 1) / kRowsPerBlock;
   if (block_partners_.size() < blocks) block_partners_.resize(blocks);
@@ -143,7 +150,8 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
   std::vector<std::uint32_t> block_base(blocks + 1, 0);
   for (std::size_t b = 0; b < blocks; ++b) block_base[b + 1] = block_base[b] + std::uint32_t(block_partners_[b].size());
   const std::size_t m = block_base[blocks];
-  std::vector<std::uint32_t> new_partner(m);
+  std::vector<std::uint32_t>& new_partner = spare_partner_;
+  resize_keeping(new_partner, m);
 #pragma omp parallel for num_threads(threads) schedule(static)
   for (std::size_t b = 0; b < blocks; ++b) {
     const std::size_t end = std::min(n, (b + 1) * kRowsPerBlock);
@@ -152,8 +160,12 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
   }
 
   // Carry contact history over from the previous list.
-  std::vector<Vec3> new_shear(m, Vec3::Zero()), new_roll(m, Vec3::Zero());
-  std::vector<std::uint8_t> new_bridge(m, 0);
+  std::vector<Vec3>& new_shear = spare_shear_;
+  std::vector<Vec3>& new_roll = spare_roll_;
+  std::vector<std::uint8_t>& new_bridge = spare_bridge_;
+  assign_keeping(new_shear, m, Vec3(Vec3::Zero()));
+  assign_keeping(new_roll, m, Vec3(Vec3::Zero()));
+  assign_keeping(new_bridge, m, std::uint8_t(0));
   if (!partner.empty()) {
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 512)
     for (std::size_t i = 0; i < n; ++i) {
@@ -176,18 +188,20 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
   shear.swap(new_shear);
   roll.swap(new_roll);
   bridge.swap(new_bridge);
-  active.assign(m, 0);
+  assign_keeping(active, m, std::uint8_t(0));
 
   // Transposed list (serial: its order must not depend on threads, and it is O(m)).
-  rev_offsets.assign(n + 1, 0);
+  assign_keeping(rev_offsets, n + 1, 0u);
   for (std::size_t k = 0; k < m; ++k) ++rev_offsets[partner[k] + 1];
   std::partial_sum(rev_offsets.begin(), rev_offsets.end(), rev_offsets.begin());
-  gather_slot.resize(m);
-  std::vector<std::uint32_t> fill(rev_offsets.begin(), rev_offsets.end() - 1);
+  resize_keeping(gather_slot, m);
+  std::vector<std::uint32_t>& fill = fill_;
+  resize_keeping(fill, n);
+  std::copy(rev_offsets.begin(), rev_offsets.end() - 1, fill.begin());
   for (std::size_t i = 0; i < n; ++i)
     for (std::uint32_t k = offsets[i]; k < offsets[i + 1]; ++k) gather_slot[k] = fill[partner[k]]++;
-  slot_force.assign(m, Vec3::Zero());
-  slot_torque_neg.assign(m, Vec3::Zero());
+  assign_keeping(slot_force, m, Vec3(Vec3::Zero()));
+  assign_keeping(slot_torque_neg, m, Vec3(Vec3::Zero()));
   find_first_rows();
 }
 

@@ -240,7 +240,7 @@ void System::rebuild_lists() {
   for (std::size_t a = 0; a < order.size(); ++a)
     new_to_old[a] = order[a] < n_at_build_ ? std::int32_t(order[a]) : kNewParticle;
   const std::size_t n_before = p_.size();
-  p_.apply_permutation(order);
+  p_.apply_permutation(order, permute_spare_);
   {
     // Into a kept buffer: the slots are the largest per-particle array (6 x 72 bytes), and
     // a fresh one at every rebuild was page-faulted in anew (47 MB at 108 000 particles,

@@ -3,6 +3,7 @@
 // moving walls.
 #include <algorithm>
 #include <filesystem>
+#include <map>
 #include <set>
 
 #include "dem/io.hpp"
@@ -105,6 +106,68 @@ TEST(NeighbourSearch, ContactHistoryFollowsPairsThroughReordering) {
       ++checked;
     }
   EXPECT_GT(checked, 100u);
+}
+
+// Each build is made in the arrays the build before last left behind (dem/storage.hpp),
+// which still hold that list's values: history must still follow every pair, build after
+// build, and a pair with a particle new to the build must start from zero, whatever the
+// stale arrays held.
+TEST(NeighbourSearch, ContactHistoryFollowsPairsThroughRepeatedBuilds) {
+  Particles p = random_particles(2500, 11, 0.01, 0.3e-3, 0.6e-3);
+  const CellGrid grid = CellGrid::make(Vec3::Zero(), Vec3::Constant(0.01), 1.3e-3, 1 << 20);
+  p.apply_permutation(PairList::cell_order(p, grid));
+  PairList L;
+  L.build(p, grid, 0, 1e-4, std::vector<std::int32_t>(p.size(), kNewParticle), 1);
+  // Every pair's history as seen from its lower id's side.
+  using Key = std::pair<std::int64_t, std::int64_t>;
+  std::map<Key, Vec3> history;
+  auto record = [&] {
+    history.clear();
+    for (std::size_t i = 0; i < p.size(); ++i)
+      for (std::uint32_t k = L.offsets[i]; k < L.offsets[i + 1]; ++k) {
+        const std::int64_t a = p.id[i], b = p.id[L.partner[k]];
+        history[{std::min(a, b), std::max(a, b)}] = a < b ? L.shear[k] : Vec3(-L.shear[k]);
+      }
+  };
+  for (std::size_t i = 0; i < p.size(); ++i)
+    for (std::uint32_t k = L.offsets[i]; k < L.offsets[i + 1]; ++k)
+      L.shear[k] = Vec3(double(p.id[i]), double(p.id[L.partner[k]]), 1.0);
+  record();
+  const std::size_t pairs = history.size();
+  Particles spare;
+  for (int build = 1; build <= 4; ++build) {
+    // Each cell's particles in reverse (the storage stays in cell order, as build()
+    // requires): every pair within a cell flips side at each build, the others keep theirs.
+    std::vector<std::uint32_t> perm(p.size());
+    for (std::size_t a = 0; a < p.size();) {
+      std::size_t e = a;
+      while (e < p.size() && grid.cell_of(p.x[e]) == grid.cell_of(p.x[a])) ++e;
+      for (std::size_t q = a; q < e; ++q) perm[q] = std::uint32_t(e - 1 - (q - a));
+      a = e;
+    }
+    p.apply_permutation(perm, spare);
+    // A particle in ten is taken as new to this build: its pairs have no history.
+    auto is_new = [&](std::int64_t id) { return id % 10 == build; };
+    std::vector<std::int32_t> new_to_old(perm.begin(), perm.end());
+    for (std::size_t a = 0; a < p.size(); ++a)
+      if (is_new(p.id[a])) new_to_old[a] = kNewParticle;
+    L.build(p, grid, 0, 1e-4, new_to_old, 1);
+    std::size_t checked = 0, fresh = 0;
+    for (std::size_t i = 0; i < p.size(); ++i)
+      for (std::uint32_t k = L.offsets[i]; k < L.offsets[i + 1]; ++k) {
+        const std::int64_t a = p.id[i], b = p.id[L.partner[k]];
+        const auto it = history.find({std::min(a, b), std::max(a, b)});
+        ASSERT_NE(it, history.end()) << "build " << build << ": pair " << a << "-" << b << " not in the first list";
+        const Vec3 expected = is_new(a) || is_new(b) ? Vec3::Zero() : Vec3(a < b ? it->second : Vec3(-it->second));
+        EXPECT_EQ(L.shear[k], expected) << "build " << build << ": " << a << "-" << b;
+        EXPECT_EQ(L.active[k], 0);
+        ++checked;
+        fresh += expected == Vec3::Zero();
+      }
+    EXPECT_EQ(checked, pairs) << "build " << build;
+    EXPECT_GT(fresh, pairs / 10) << "build " << build;
+    record();
+  }
 }
 
 namespace {

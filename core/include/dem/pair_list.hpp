@@ -117,8 +117,15 @@ class PairList {
   void find_first_rows();
   static constexpr std::size_t kUnknown = ~std::size_t(0);
   mutable std::size_t longest_row_ = kUnknown;
-  // Scratch of build(): the partners found for each block of rows (kept to reuse memory).
+  // Scratch of build(), kept to reuse its memory (dem/storage.hpp): the partners found
+  // for each block of rows, the cell ranges, and the arrays of the list before last,
+  // which the next list is built in.
   std::vector<std::vector<std::uint32_t>> block_partners_;
+  std::vector<std::uint32_t> cell_start_, fill_;
+  std::vector<std::int64_t> cell_of_;
+  std::vector<std::uint32_t> spare_offsets_, spare_partner_;
+  std::vector<Vec3> spare_shear_, spare_roll_;
+  std::vector<std::uint8_t> spare_bridge_;
 };
 
 }  // namespace dem

@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "dem/storage.hpp"
 #include "dem/types.hpp"
 
 namespace dem {
@@ -38,21 +39,27 @@ struct Particles {
 
   // Reorders (and drops) particles: afterwards particle a is the former new_to_old[a].
   void apply_permutation(const std::vector<std::uint32_t>& new_to_old) {
-    permute(x, new_to_old);
-    permute(v, new_to_old);
-    permute(w, new_to_old);
-    permute(f, new_to_old);
-    permute(t, new_to_old);
-    permute(radius, new_to_old);
-    permute(mass, new_to_old);
-    permute(inv_mass, new_to_old);
-    permute(inv_inertia, new_to_old);
-    permute(id, new_to_old);
+    Particles spare;
+    apply_permutation(new_to_old, spare);
+  }
+  // The same, built in `spare`'s arrays, which take the old ones back: called again with
+  // the same spare, it keeps its memory (dem/storage.hpp).
+  void apply_permutation(const std::vector<std::uint32_t>& new_to_old, Particles& spare) {
+    permute(x, new_to_old, spare.x);
+    permute(v, new_to_old, spare.v);
+    permute(w, new_to_old, spare.w);
+    permute(f, new_to_old, spare.f);
+    permute(t, new_to_old, spare.t);
+    permute(radius, new_to_old, spare.radius);
+    permute(mass, new_to_old, spare.mass);
+    permute(inv_mass, new_to_old, spare.inv_mass);
+    permute(inv_inertia, new_to_old, spare.inv_inertia);
+    permute(id, new_to_old, spare.id);
   }
 
   template <class T>
-  static void permute(std::vector<T>& a, const std::vector<std::uint32_t>& new_to_old) {
-    std::vector<T> out(new_to_old.size());
+  static void permute(std::vector<T>& a, const std::vector<std::uint32_t>& new_to_old, std::vector<T>& out) {
+    resize_keeping(out, new_to_old.size());
     for (std::size_t k = 0; k < new_to_old.size(); ++k) out[k] = a[new_to_old[k]];
     a.swap(out);
   }

@@ -349,6 +349,7 @@ class System {
   std::vector<double> thread_done_;               // per thread: when its force phase ended
   std::vector<WallContactSlot> wall_slots_;  // kWallSlots per particle
   std::vector<WallContactSlot> wall_slots_scratch_;  // rebuild_lists() reorders into it
+  Particles permute_spare_;  // rebuild_lists() reorders the particles into its arrays
   std::vector<std::vector<WallLoad>> wall_load_parts_;  // per candidate, summed in order
 
   std::vector<Inserter> inserters_;
