@@ -80,14 +80,33 @@ TEST(NeighbourSearch, EqualsBruteForceOnRandomPolydisperseConfigurations) {
   }
 }
 
+namespace {
+
+// 2 500 random polydisperse spheres in a 10 mm box, stored in cell order, and their
+// first pair list (no history carried: every particle new to it).
+struct ListedBed {
+  Particles p;
+  CellGrid grid;
+  PairList list;
+};
+ListedBed listed_bed(std::uint64_t seed) {
+  ListedBed bed;
+  bed.p = random_particles(2500, seed, 0.01, 0.3e-3, 0.6e-3);
+  bed.grid = CellGrid::make(Vec3::Zero(), Vec3::Constant(0.01), 1.3e-3, 1 << 20);
+  bed.p.apply_permutation(PairList::cell_order(bed.p, bed.grid));
+  bed.list.build(bed.p, bed.grid, 0, 1e-4, std::vector<std::int32_t>(bed.p.size(), kNewParticle), 1);
+  return bed;
+}
+
+}  // namespace
+
 // History follows its pair through a reordering, negated when the pair is stored from the
 // other particle's side (it is then seen with the opposite normal).
 TEST(NeighbourSearch, ContactHistoryFollowsPairsThroughReordering) {
-  Particles p = random_particles(2500, 7, 0.01, 0.3e-3, 0.6e-3);
-  const CellGrid grid = CellGrid::make(Vec3::Zero(), Vec3::Constant(0.01), 1.3e-3, 1 << 20);
-  p.apply_permutation(PairList::cell_order(p, grid));
-  PairList L;
-  L.build(p, grid, 0, 1e-4, std::vector<std::int32_t>(p.size(), kNewParticle), 1);
+  ListedBed bed = listed_bed(7);
+  Particles& p = bed.p;
+  PairList& L = bed.list;
+  const CellGrid& grid = bed.grid;
   auto code = [](std::int64_t a, std::int64_t b) { return Vec3(double(a), double(b), 1.0); };
   for (std::size_t i = 0; i < p.size(); ++i)
     for (std::uint32_t k = L.offsets[i]; k < L.offsets[i + 1]; ++k) L.shear[k] = code(p.id[i], p.id[L.partner[k]]);
@@ -113,11 +132,10 @@ TEST(NeighbourSearch, ContactHistoryFollowsPairsThroughReordering) {
 // build, and a pair with a particle new to the build must start from zero, whatever the
 // stale arrays held.
 TEST(NeighbourSearch, ContactHistoryFollowsPairsThroughRepeatedBuilds) {
-  Particles p = random_particles(2500, 11, 0.01, 0.3e-3, 0.6e-3);
-  const CellGrid grid = CellGrid::make(Vec3::Zero(), Vec3::Constant(0.01), 1.3e-3, 1 << 20);
-  p.apply_permutation(PairList::cell_order(p, grid));
-  PairList L;
-  L.build(p, grid, 0, 1e-4, std::vector<std::int32_t>(p.size(), kNewParticle), 1);
+  ListedBed bed = listed_bed(11);
+  Particles& p = bed.p;
+  PairList& L = bed.list;
+  const CellGrid& grid = bed.grid;
   // Every pair's history as seen from its lower id's side.
   using Key = std::pair<std::int64_t, std::int64_t>;
   std::map<Key, Vec3> history;
