@@ -1,10 +1,10 @@
 #include "dem/pair_list.hpp"
 
-#include "dem/storage.hpp"
-
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+
+#include "dem/storage.hpp"
 
 namespace dem {
 

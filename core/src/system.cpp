@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "dem/contact/kernels.hpp"
+#include "dem/storage.hpp"
 
 namespace dem {
 
@@ -242,12 +243,11 @@ void System::rebuild_lists() {
   const std::size_t n_before = p_.size();
   p_.apply_permutation(order, permute_spare_);
   {
-    // Into a kept buffer: the slots are the largest per-particle array (6 x 72 bytes), and
-    // a fresh one at every rebuild was page-faulted in anew (47 MB at 108 000 particles,
-    // every 40 steps in the paper-scale feeder, which spent a tenth of its CPU time in
-    // the kernel, with 118 million page faults).
+    // Into a kept buffer (dem/storage.hpp): the slots are the largest per-particle array
+    // (6 x 72 bytes); a fresh one at every rebuild made the paper-scale feeder spend a
+    // tenth of its CPU time in the kernel (118 million page faults).
     std::vector<WallContactSlot>& slots = wall_slots_scratch_;
-    slots.resize(order.size() * kWallSlots);
+    resize_keeping(slots, order.size() * kWallSlots);
     for (std::size_t a = 0; a < order.size(); ++a)
       for (int s = 0; s < kWallSlots; ++s) slots[a * kWallSlots + s] = wall_slots_[order[a] * kWallSlots + s];
     wall_slots_.swap(slots);
@@ -872,15 +872,15 @@ void System::force_phase() {
     const auto [run_begin, run_end] = pair_split_.range(t, team, n);
     // The partners' shares are summed into the forces of this thread's particles as its
     // rows go, from zero (set as the rows first reach each, in the batched rows).
-    if (!batched)
+    if (batched) {
+      pair_rows_batched(run_begin, run_end, run_begin, run_end, pair_batches_[std::size_t(t)]);
+    } else {
       for (std::size_t i = run_begin; i < run_end; ++i) {
         p_.f[i].setZero();
         p_.t[i].setZero();
       }
-    if (batched)
-      pair_rows_batched(run_begin, run_end, run_begin, run_end, pair_batches_[std::size_t(t)]);
-    else
       pair_rows<kRoll, kBridge, kUniform>(run_begin, run_end, run_begin, run_end);
+    }
     const double rows_done = omp_get_wtime();
     // The walls' forces on the particles [lo, hi) of this run: on those whose pair forces
     // were complete when this run's rows were (complete_ones), or on the band.
