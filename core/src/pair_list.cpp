@@ -163,9 +163,11 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
   std::vector<Vec3>& new_shear = spare_shear_;
   std::vector<Vec3>& new_roll = spare_roll_;
   std::vector<std::uint8_t>& new_bridge = spare_bridge_;
+  std::vector<std::uint8_t>& new_active = spare_active_;
   assign_keeping(new_shear, m, Vec3(Vec3::Zero()));
   assign_keeping(new_roll, m, Vec3(Vec3::Zero()));
   assign_keeping(new_bridge, m, std::uint8_t(0));
+  assign_keeping(new_active, m, std::uint8_t(0));
   if (!partner.empty()) {
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 512)
     for (std::size_t i = 0; i < n; ++i) {
@@ -178,6 +180,7 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
         new_shear[k] = sign * shear[std::size_t(old.entry)];
         new_roll[k] = sign * roll[std::size_t(old.entry)];
         new_bridge[k] = bridge[std::size_t(old.entry)];
+        new_active[k] = active[std::size_t(old.entry)];
       }
     }
   }
@@ -188,7 +191,9 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
   shear.swap(new_shear);
   roll.swap(new_roll);
   bridge.swap(new_bridge);
-  assign_keeping(active, m, std::uint8_t(0));
+  // `active` goes with the history: a contact whose history is kept is still one, and
+  // ends (its history dropped) when it parts, also in the first step after a build.
+  active.swap(new_active);
 
   // Transposed list (serial: its order must not depend on threads, and it is O(m)).
   assign_keeping(rev_offsets, n + 1, 0u);

@@ -75,8 +75,8 @@ Result<std::unique_ptr<System>> System::create(const SystemConfig& config) {
   if (c.pp.rolling.model != RollingModel::kNone && c.pw.rolling.model != RollingModel::kNone &&
       c.pp.rolling.model != c.pw.rolling.model)
     return invalid_argument("pw.rolling_model", "particle-particle and particle-wall rolling models must be the same");
-  contact::finalize(c.pp);
-  contact::finalize(c.pw);
+  contact::finalize(c.pp, c.max_dt_fraction);
+  contact::finalize(c.pw, c.max_dt_fraction);
   std::unique_ptr<System> sys(new System(c));
   sys->threads_ = c.threads > 0 ? c.threads : omp_get_max_threads();
   return sys;
@@ -409,6 +409,9 @@ void System::pair_rows(std::size_t row_begin, std::size_t row_end, std::size_t o
   const contact::InteractionParams pp = cfg_.pp;
   const double dt = cfg_.dt;
   const double reach = pp.reach();
+  // A pair acts from a gap it closes within half a step (contact::touching()): at most
+  // the sum of the two speeds times dt/2.
+  const double approach = approach_margin_;
   const Vec3* __restrict x = p_.x.data();
   const Vec3* __restrict v = p_.v.data();
   const Vec3* __restrict w = p_.w.data();
@@ -433,7 +436,7 @@ void System::pair_rows(std::size_t row_begin, std::size_t row_end, std::size_t o
   constexpr double kSphereAboutContact = 1.4;  // I + m R² = (2/5 + 1) m R²
   const double u_rsum = 2.0 * uniform_radius_;
   const double u_r_eff = 0.5 * uniform_radius_;
-  const double u_gamma = contact::normal_damping(pp.normal, 0.5 * uniform_mass_);
+  const double u_gamma = contact::normal_damping(pp.normal, 0.5 * uniform_mass_, dt);
   const double u_i_roll = 0.5 * kSphereAboutContact * uniform_mass_ * uniform_radius_ * uniform_radius_;
   // A contact that ended drops its history, and its slot goes back to zero (a gather
   // adds every slot of the particle it completes).
@@ -456,7 +459,7 @@ void System::pair_rows(std::size_t row_begin, std::size_t row_end, std::size_t o
       const std::uint32_t j = partner[k];
       const Vec3 d = xi - x[j];
       const double rsum = kUniform ? u_rsum : ri + radius[j];
-      const double range = rsum + reach;
+      const double range = rsum + std::max(reach, approach);
       const double r2 = d.squaredNorm();
       if (r2 >= range * range) {
         if (active[k] || bridge[k]) {  // contact (or bridge) ended
@@ -469,7 +472,7 @@ void System::pair_rows(std::size_t row_begin, std::size_t row_end, std::size_t o
       contact::ContactGeometry g;
       g.normal = d * (1.0 / dist);
       g.overlap = rsum - dist;
-      if (g.overlap <= 0 && !(kBridge && bridge[k])) {
+      if (g.overlap + approach <= 0 && !(kBridge && bridge[k])) {
         if (active[k]) end_contact(k);
         continue;
       }
@@ -484,7 +487,7 @@ void System::pair_rows(std::size_t row_begin, std::size_t row_end, std::size_t o
         g.i_roll = u_i_roll;
       } else {
         g.r_eff = ri * rj / rsum;
-        g.gamma_n = contact::normal_damping(pp.normal, 1.0 / (inv_mass[i] + inv_mass[j]));
+        g.gamma_n = contact::normal_damping(pp.normal, 1.0 / (inv_mass[i] + inv_mass[j]), dt);
         g.i_roll = 0;
         if constexpr (kRoll == RollingModel::kEpsd)
           g.i_roll = 1.0 / (1.0 / (kSphereAboutContact * mass[i] * ri * ri) +
@@ -497,6 +500,10 @@ void System::pair_rows(std::size_t row_begin, std::size_t row_end, std::size_t o
       g.w_rel = w[i] - w[j];
       const contact::ContactForce cf = contact::evaluate_contact<kRoll, kBridge>(
           pp, g, dt, contact::ContactHistoryRef{shear[k], roll[k], bridge[k]});
+      if (!cf.touching && !(kBridge && bridge[k])) {  // apart this step, and no bridge
+        if (active[k]) end_contact(k);
+        continue;
+      }
       f_i += cf.force;
       t_i += cf.torque_i;
       if (j < own_end && first_row[j] >= own_begin) {
@@ -528,14 +535,15 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
   law.rsum = 2.0 * uniform_radius_;
   law.radius = uniform_radius_;
   law.stiffness = pp.normal.stiffness;
-  law.gamma_n = contact::normal_damping(pp.normal, 0.5 * uniform_mass_);
+  law.gamma_n = contact::normal_damping(pp.normal, 0.5 * uniform_mass_, cfg_.dt);
   law.clamped = pp.normal.law == contact::DashpotLaw::kClamped;
   law.k_t = pp.tangential.stiffness_ratio * pp.normal.stiffness;
   law.gamma_t = pp.tangential.damping_ratio * law.gamma_n;
   law.friction = pp.tangential.friction;
   law.adhesion = pp.adhesion_force;
   law.dt = cfg_.dt;
-  const double range2 = (law.rsum + pp.reach()) * (law.rsum + pp.reach());
+  const double range = law.rsum + std::max(pp.reach(), approach_margin_);  // as in pair_rows
+  const double range2 = range * range;
   const Vec3* __restrict x = p_.x.data();
   const Vec3* __restrict v = p_.v.data();
   const Vec3* __restrict w = p_.w.data();
@@ -733,6 +741,8 @@ std::int64_t System::wall_candidates(std::size_t w, const Shape& shape, std::siz
   // A candidate that cannot have closed its clearance since the list was built (its own
   // travel plus the surface's) is not in contact: skip its surface query.
   const double surface_travel = wall_surface_travel_bound(w);
+  // A contact acts from a gap it closes within half a step (contact::touching()).
+  const double approach = wall_approach_margin(w);
   const std::int64_t step = stats_.steps;
   const std::int64_t key_base = std::int64_t(w) << 24;
   std::int64_t overflow = 0;
@@ -742,7 +752,7 @@ std::int64_t System::wall_candidates(std::size_t w, const Shape& shape, std::siz
     if (k + kWallPrefetchAhead < k_end) prefetch_wall_candidate(cand[k + kWallPrefetchAhead]);
     if ((first_row[i] >= run_begin) != complete_ones) continue;
     WallLoad load;
-    const double room = list.clearance[k] - surface_travel;
+    const double room = list.clearance[k] - surface_travel - approach;
     if (p_.inv_mass[i] == 0 || (room > 0 && (p_.x[i] - list.x_build[k]).squaredNorm() < room * room)) {
       parts[k] = load;
       continue;
@@ -750,7 +760,7 @@ std::int64_t System::wall_candidates(std::size_t w, const Shape& shape, std::siz
     const double ri = p_.radius[i];
     const Vec3 q = moving ? Vec3(c + rot_t * (p_.x[i] - c)) : p_.x[i];
     geom::SurfacePoint pts[geom::kMaxSurfacePoints];
-    const int count = shape.query(q, ri + reach, pts);
+    const int count = shape.query(q, ri + std::max(reach, approach), pts);
     Vec3 f = Vec3::Zero(), t = Vec3::Zero();
     WallContactSlot* slots = &wall_slots_[i * kWallSlots];
     for (int s = 0; s < count; ++s) {
@@ -775,13 +785,13 @@ std::int64_t System::wall_candidates(std::size_t w, const Shape& shape, std::siz
       contact::ContactGeometry g;
       g.normal = moving ? Vec3(rot * pts[s].normal) : pts[s].normal;
       g.overlap = ri - pts[s].distance;
-      if (g.overlap <= 0 && !(kBridge && slot->bridge)) continue;
+      if (g.overlap + approach <= 0 && !(kBridge && slot->bridge)) continue;
       const Vec3 contact_point = moving ? Vec3(c + rot * (pts[s].point - c)) : pts[s].point;
       const Vec3 v_wall = omega.cross(contact_point - c);
       g.radius_i = pts[s].distance;  // centre to the contact point on the wall
       g.radius_j = 0;
       g.r_eff = ri;
-      g.gamma_n = contact::normal_damping(pw.normal, p_.mass[i]);
+      g.gamma_n = contact::normal_damping(pw.normal, p_.mass[i], dt);
       if constexpr (kRoll == RollingModel::kEpsd) {
         g.i_roll = 1.4 * p_.mass[i] * ri * ri;
       } else {
@@ -791,7 +801,7 @@ std::int64_t System::wall_candidates(std::size_t w, const Shape& shape, std::siz
       g.w_rel = p_.w[i] - omega;
       const contact::ContactForce cf = contact::evaluate_contact<kRoll, kBridge>(
           pw, g, dt, contact::ContactHistoryRef{slot->shear, slot->roll, slot->bridge});
-      if (g.overlap > 0 || slot->bridge) slot->last_step = step;
+      if (cf.touching || slot->bridge) slot->last_step = step;
       f += cf.force;
       t += cf.torque_i;
       load.force -= cf.force;
@@ -1142,20 +1152,25 @@ Status System::advance(bool kick_pending, bool close) {
     kick_pending = false;
   }
   if (!lists_valid_) rebuild_lists();  // may compact away removed particles
-  if (!forces_valid_) compute_forces();
+  if (!forces_valid_) {
+    update_speed_bound();
+    compute_forces();
+  }
   const std::size_t n0 = p_.size();
 
   // 1. (the previous step's closing half kick, when left to this pass,) kick + drift, and
   // (2.) in the same pass: outlets, lost particles, displacement
   flags_.resize(n0);
   double max_disp2 = 0;
+  double max_speed2 = 0;
   int any_flag = 0;
   const Vec3 dlo = cfg_.domain_lo, dhi = cfg_.domain_hi;
   const double h = 0.5 * dt;
   const double step_start = omp_get_wtime();
   const double vmax2 = cfg_.max_speed * cfg_.max_speed;
   std::int64_t bad = std::int64_t(n0);  // with kick_pending: the first particle that ran away last step
-#pragma omp parallel num_threads(team_size()) reduction(max : max_disp2) reduction(| : any_flag) reduction(min : bad)
+#pragma omp parallel num_threads(team_size()) reduction(max : max_disp2, max_speed2) reduction(| : any_flag) \
+    reduction(min : bad)
   {
     // Each thread takes its force phase's run, so that a particle's state stays in the
     // cache of the core that computes its forces; OpenMP's even halves moved the
@@ -1179,7 +1194,7 @@ Status System::advance(bool kick_pending, bool close) {
       std::uint8_t* __restrict flags = flags_.data();
       const std::size_t deletion_count = deletions_.size();
       const DeletionSpec* deletions = deletions_.data();
-      double disp2 = 0;
+      double disp2 = 0, speed2 = 0;
       int flagged = 0;
       std::int64_t first_bad = bad;
       for (std::size_t i = run_begin; i < run_end; ++i) {
@@ -1215,8 +1230,10 @@ Status System::advance(bool kick_pending, bool close) {
         flags[i] = flag;
         flagged |= flag != 0;
         disp2 = std::max(disp2, (xi - x_build[i]).squaredNorm());
+        speed2 = std::max(speed2, vi.squaredNorm());
       }
       max_disp2 = std::max(max_disp2, disp2);
+      max_speed2 = std::max(max_speed2, speed2);
       any_flag |= flagged;
       bad = std::min(bad, first_bad);
     };
@@ -1273,6 +1290,9 @@ Status System::advance(bool kick_pending, bool close) {
   const std::size_t before_insert = p_.size();
   insert_particles();
   const bool inserted = p_.size() != before_insert;
+  for (std::size_t i = before_insert; i < p_.size(); ++i) max_speed2 = std::max(max_speed2, p_.v[i].squaredNorm());
+  speed_bound_ = std::sqrt(max_speed2);
+  approach_margin_ = speed_bound_ * dt;
   const double half_skin = 0.5 * cfg_.skin;
   if (inserted || max_disp2 > half_skin * half_skin) {
     rebuild_lists();
@@ -1356,6 +1376,14 @@ double System::elastic_energy() const {
     }
   }
   return e;
+}
+
+void System::update_speed_bound() {
+  double v2 = 0;
+  for (std::size_t i = 0; i < p_.size(); ++i)
+    if (p_.inv_mass[i] != 0) v2 = std::max(v2, p_.v[i].squaredNorm());
+  speed_bound_ = std::sqrt(v2);
+  approach_margin_ = speed_bound_ * cfg_.dt;
 }
 
 double System::max_speed() const {

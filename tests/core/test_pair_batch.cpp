@@ -40,14 +40,14 @@ contact::InteractionParams law_params(contact::DashpotLaw law) {
 
 TEST(PairBatch, EveryContactEqualsTheScalarLawBitForBit) {
   if (!contact::pair_batch_available()) GTEST_SKIP() << "this CPU has no AVX2";
-  constexpr double kR = 0.5e-3, kMass = 1521 * 4.0 / 3.0 * kPi * kR * kR * kR, kDt = 1e-6;
+  constexpr double kR = 0.5e-3, kMass = 1521 * 4.0 / 3.0 * kPi * kR * kR * kR, kDt = 1e-5;
   for (const auto law_kind : {contact::DashpotLaw::kUnclamped, contact::DashpotLaw::kClamped}) {
     const contact::InteractionParams p = law_params(law_kind);
     contact::UniformPairLaw law;
     law.rsum = 2 * kR;
     law.radius = kR;
     law.stiffness = p.normal.stiffness;
-    law.gamma_n = contact::normal_damping(p.normal, 0.5 * kMass);
+    law.gamma_n = contact::normal_damping(p.normal, 0.5 * kMass, kDt);
     law.clamped = law_kind == contact::DashpotLaw::kClamped;
     law.k_t = p.tangential.stiffness_ratio * p.normal.stiffness;
     law.gamma_t = p.tangential.damping_ratio * law.gamma_n;
@@ -66,7 +66,7 @@ TEST(PairBatch, EveryContactEqualsTheScalarLawBitForBit) {
       Vec3 d, dv, wi, wj, shear;
     };
     std::vector<Case> cases(kN);
-    int sliding = 0, rescaled = 0, pulling = 0, parted = 0;
+    int sliding = 0, rescaled = 0, pulling = 0, parted = 0, ends = 0;
     for (std::size_t c = 0; c < kN; ++c) {
       Case& k = cases[c];
       // Distances from deep overlap to just apart; speeds from resting to fast; springs
@@ -95,12 +95,6 @@ TEST(PairBatch, EveryContactEqualsTheScalarLawBitForBit) {
       contact::ContactGeometry g;
       g.normal = k.d * (1.0 / dist);
       g.overlap = law.rsum - dist;
-      const bool valid = !(g.overlap <= 0);
-      ASSERT_EQ(at(batch, c, PB::kValid), valid ? 1.0 : 0.0) << c;
-      if (!valid) {
-        ++parted;
-        continue;
-      }
       g.radius_i = kR - 0.5 * g.overlap;
       g.radius_j = kR - 0.5 * g.overlap;
       g.r_eff = 0.5 * kR;
@@ -108,17 +102,25 @@ TEST(PairBatch, EveryContactEqualsTheScalarLawBitForBit) {
       g.i_roll = 0;
       g.v_rel = k.dv - (g.radius_i * (k.wi + k.wj)).cross(g.normal);
       g.w_rel = k.wi - k.wj;
+      const double v_n = g.v_rel.dot(g.normal);
+      const bool valid = contact::touching(g.overlap, v_n, kDt);
+      ASSERT_EQ(at(batch, c, PB::kValid), valid ? 1.0 : 0.0) << c;
+      if (!valid) {
+        ++parted;
+        continue;
+      }
+      ends += g.overlap - 0.5 * kDt * std::abs(v_n) <= 0;  // the averaged force at an end
       Vec3 shear = k.shear, roll = Vec3::Zero();
       std::uint8_t bridge = 0;
       const double hn = shear.dot(g.normal);
       rescaled += hn * hn > contact::kRescaleTilt2 * shear.squaredNorm();
-      const double v_n = g.v_rel.dot(g.normal);
       pulling += p.normal.stiffness * g.overlap - law.gamma_n * v_n < 0;
-      const double fn = contact::normal_force(p.normal, g.overlap, v_n, law.gamma_n);
+      const contact::NormalContact nc = contact::normal_force(p.normal, g.overlap, v_n, law.gamma_n, kDt);
+      const double fn = nc.force;
       const contact::ContactForce cf = contact::evaluate_contact<contact::RollingModel::kNone, false>(
           p, g, kDt, contact::ContactHistoryRef{shear, roll, bridge});
       // Sliding: the friction force sits on the Coulomb cap.
-      const Vec3 ft = cf.force - (fn - p.adhesion_force) * g.normal;
+      const Vec3 ft = cf.force - (fn - p.adhesion_force * nc.coverage) * g.normal;
       sliding += fn > 0 && ft.norm() > (1 - 1e-9) * p.tangential.friction * fn;
       const Vec3 f(at(batch, c, PB::kFx), at(batch, c, PB::kFy), at(batch, c, PB::kFz));
       const Vec3 t(at(batch, c, PB::kTx), at(batch, c, PB::kTy), at(batch, c, PB::kTz));
@@ -133,6 +135,7 @@ TEST(PairBatch, EveryContactEqualsTheScalarLawBitForBit) {
     EXPECT_GT(rescaled, 100);
     EXPECT_GT(pulling, 100);
     EXPECT_GT(parted, 10);
+    EXPECT_GT(ends, 100);
   }
 }
 

@@ -514,10 +514,14 @@ TEST(Insertion, InsertsAtTheRateWithoutOverlapsAndOutletWeighsWhatLeaves) {
   EXPECT_LT(crossed.front().time, log.front().time);
   // A step that starts with a rebuild compacts the removed particles away first
   // (regression: the step once kept the count from before the compaction).
+  // Particles that leave in that very step are parked until the next rebuild.
   const std::size_t live = sys->live_particles();
+  const std::int64_t weighed = sys->deletion_log(0).back().count;
+  const std::int64_t lost = sys->stats().lost_particles;
   sys->invalidate_lists();
   ASSERT_TRUE(sys->step().ok());
-  EXPECT_EQ(sys->particles().size(), sys->live_particles());
+  const std::int64_t left_now = sys->deletion_log(0).back().count - weighed + sys->stats().lost_particles - lost;
+  EXPECT_EQ(sys->particles().size(), sys->live_particles() + std::size_t(left_now));
   EXPECT_LE(sys->live_particles(), live);
 }
 

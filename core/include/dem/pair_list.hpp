@@ -97,7 +97,7 @@ class PairList {
   std::vector<Vec3> shear;
   std::vector<Vec3> roll;
   std::vector<std::uint8_t> bridge;
-  // Per-step state per entry; `active` = 0 means no force this step.
+  // Per entry: `active` = 1 while the contact has force and history (kept through a build).
   std::vector<std::uint8_t> active;
   // The partner's share of a pair force when it cannot be added straight in (see above),
   // stored where the partner's gather reads it: slot gather_slot[k] of the partner-ordered
@@ -126,6 +126,7 @@ class PairList {
   std::vector<std::uint32_t> spare_offsets_, spare_partner_;
   std::vector<Vec3> spare_shear_, spare_roll_;
   std::vector<std::uint8_t> spare_bridge_;
+  std::vector<std::uint8_t> spare_active_;
 };
 
 }  // namespace dem

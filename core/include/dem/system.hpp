@@ -289,6 +289,14 @@ class System {
   void insert_particles();
   void remove_particle(std::size_t i);
   double wall_surface_travel_bound(std::size_t w) const;
+  // How far beyond touching a contact may start to act this step (contact::touching():
+  // a gap closed within half a step): the largest speed of the particles, and of a
+  // turning wall's surface along its normal, times dt/2.
+  double wall_approach_margin(std::size_t w) const {
+    const double surface_speed = std::abs(walls_[w].motion.angular_velocity) * wall_bound_radius_[w];
+    return 0.5 * cfg_.dt * (speed_bound_ + surface_speed);
+  }
+  void update_speed_bound();  // speed_bound_ and approach_margin_ from the velocities
 
   SystemConfig cfg_;
   int threads_ = 1;
@@ -304,6 +312,10 @@ class System {
   std::size_t n_at_build_ = 0;
   bool lists_valid_ = false;
   bool forces_valid_ = false;
+  // The largest particle speed at the last force phase (set by the drift pass), and the
+  // pair range beyond touching it gives: two such speeds for dt/2.
+  double speed_bound_ = 0;
+  double approach_margin_ = 0;
   bool pending_insertions_ = false;
 
   std::vector<Wall> walls_;

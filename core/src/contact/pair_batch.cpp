@@ -77,6 +77,8 @@ DEM_AVX2 V dot3(V ax, V ay, V az, V bx, V by, V bz) { return add(add(mul(ax, bx)
   const V friction = _mm256_set1_pd(law.friction);
   const V adhesion = _mm256_set1_pd(law.adhesion);
   const V dt = _mm256_set1_pd(law.dt);
+  const V half_dt = _mm256_set1_pd(0.5 * law.dt);
+  const V sign_bit = _mm256_set1_pd(-0.0);
   const V tilt2 = _mm256_set1_pd(kRescaleTilt2);
   for (std::size_t c = 0; c < n; c += 4) {
     double* const g = b.group(c / 4);
@@ -87,7 +89,6 @@ DEM_AVX2 V dot3(V ax, V ay, V az, V bx, V by, V bz) { return add(add(mul(ax, bx)
     const V ny = mul(in(g, PairBatch::kDy), inv);
     const V nz = mul(in(g, PairBatch::kDz), inv);
     const V overlap = sub(rsum, dist);
-    const V valid = _mm256_cmp_pd(overlap, zero, _CMP_NLE_UQ);  // not (overlap <= 0)
     const V arm = sub(radius, mul(half, overlap));
     // v_rel = (v_i − v_j) − (R (ω_i + ω_j)) × n
     const V ax = mul(arm, in(g, PairBatch::kWx));
@@ -100,9 +101,26 @@ DEM_AVX2 V dot3(V ax, V ay, V az, V bx, V by, V bz) { return add(add(mul(ax, bx)
     const V vtx = sub(vrx, mul(v_n, nx));
     const V vty = sub(vry, mul(v_n, ny));
     const V vtz = sub(vrz, mul(v_n, nz));
-    // normal_force()
-    V fn = sub(mul(k_n, overlap), mul(gamma_n, v_n));
-    if (law.clamped) fn = pick(less(fn, zero), fn, zero);
+    // touching() and normal_force(): the law, or its average over the step at either end
+    // of the contact (both computed, one picked).
+    const V half_travel = mul(half_dt, _mm256_andnot_pd(sign_bit, v_n));  // |v_n| dt/2
+    const V top = add(overlap, half_travel);
+    const V valid = greater(top, zero);
+    const V bottom = sub(overlap, half_travel);
+    const V inside = greater(bottom, zero);
+    const V span = add(half_travel, half_travel);
+    const V law_fn = sub(mul(k_n, overlap), mul(gamma_n, v_n));
+    const V coverage = pick(inside, div(top, span), one);
+    V fn = pick(inside, mul(coverage, sub(mul(k_n, mul(half, top)), mul(gamma_n, v_n))), law_fn);
+    if (law.clamped) {
+      const V kh = mul(k_n, half_travel);
+      const V force_top = add(law_fn, kh);
+      const V leaving = pick(greater(sub(law_fn, kh), zero),
+                             pick(greater(force_top, zero), zero, mul(mul(half, force_top), div(force_top, add(kh, kh)))),
+                             law_fn);
+      fn = pick(greater(v_n, zero), fn, leaving);
+    }
+    fn = pick(valid, zero, fn);
     // tangential_force(): rotate_into_plane(), then the spring and the Coulomb cap.
     V sx = in(g, PairBatch::kSx), sy = in(g, PairBatch::kSy), sz = in(g, PairBatch::kSz);
     const V hn = dot3(sx, sy, sz, nx, ny, nz);
@@ -128,14 +146,14 @@ DEM_AVX2 V dot3(V ax, V ay, V az, V bx, V by, V bz) { return add(add(mul(ax, bx)
     const V slide = greater(ft2, mul(cap, cap));
     const V shrink = div(cap, _mm256_sqrt_pd(ft2));
     const V cx = mul(ftx, shrink), cy = mul(fty, shrink), cz = mul(ftz, shrink);
-    sx = pick(slide, sx, div(neg(add(cx, mul(gamma_t, vtx))), k_t));
-    sy = pick(slide, sy, div(neg(add(cy, mul(gamma_t, vty))), k_t));
-    sz = pick(slide, sz, div(neg(add(cz, mul(gamma_t, vtz))), k_t));
+    sx = pick(slide, sx, div(neg(cx), k_t));
+    sy = pick(slide, sy, div(neg(cy), k_t));
+    sz = pick(slide, sz, div(neg(cz), k_t));
     ftx = pick(slide, ftx, cx);
     fty = pick(slide, fty, cy);
     ftz = pick(slide, ftz, cz);
     // Adhesion, the total force and the friction torque.
-    const V f_normal = sub(fn, adhesion);
+    const V f_normal = sub(fn, mul(adhesion, coverage));
     out(g, PairBatch::kFx, add(mul(f_normal, nx), ftx));
     out(g, PairBatch::kFy, add(mul(f_normal, ny), fty));
     out(g, PairBatch::kFz, add(mul(f_normal, nz), ftz));

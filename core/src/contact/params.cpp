@@ -4,8 +4,9 @@
 
 namespace dem::contact {
 
-void finalize(InteractionParams& p) {
+void finalize(InteractionParams& p, double max_dt_fraction) {
   p.normal.damping_ratio = damping_ratio_for_restitution(p.normal.restitution, p.normal.law);
+  p.normal.step_damping = step_damping_for_restitution(p.normal.restitution, p.normal.law, max_dt_fraction);
   const double theta = p.bridge.contact_angle;
   p.bridge.rupture_distance = p.bridge.enabled() ? (1.0 + 0.5 * theta) * std::cbrt(p.bridge.volume) : 0.0;
 }

@@ -1,6 +1,9 @@
 #include "dem/contact/restitution.hpp"
 
+#include <algorithm>
 #include <cmath>
+
+#include "dem/contact/kernels.hpp"
 
 namespace dem::contact {
 namespace {
@@ -72,6 +75,69 @@ double damping_ratio_for_restitution(double e, DashpotLaw law) {
 
 double contact_time(double k, double m_eff, double zeta, DashpotLaw law) {
   return collision(zeta, law).duration / std::sqrt(k / m_eff);
+}
+
+SteppedImpact stepped_restitution(double zeta, double h, DashpotLaw law, int phases) {
+  // Units with k = m* = 1 (ω0 = 1, dt = h). The relative motion of a head-on pair, or of a
+  // sphere and a wall, under the core's step: the force is evaluated after the drift
+  // with the half-step velocity, and kicks the velocity for a whole step.
+  NormalParams normal;
+  normal.stiffness = 1.0;
+  normal.law = law;
+  const double gamma = 2.0 * zeta;
+  const long max_steps = long(40.0 / h) + 100;  // ~10 contact times: an impact is over by then
+  SteppedImpact out{0.0, INFINITY, -INFINITY};
+  for (int k = 0; k < phases; ++k) {
+    const double phase = (double(k) + 0.5) / double(phases);
+    double rate = 1.0;                          // dδ/dt, approaching at unit speed
+    double overlap = -(2.0 + phase) * h;        // a little before the first force
+    bool touched = false;
+    for (long s = 0; s < max_steps; ++s) {
+      overlap += h * rate;
+      const double v_n = -rate;
+      if (!touching(overlap, v_n, h)) {
+        if (touched) break;  // the contact is over
+        continue;
+      }
+      touched = true;
+      rate -= h * normal_force(normal, overlap, v_n, gamma, h).force;
+    }
+    const double e = -rate;
+    out.mean += e / double(phases);
+    out.min = std::min(out.min, e);
+    out.max = std::max(out.max, e);
+  }
+  return out;
+}
+
+StepDamping step_damping_for_restitution(double e, DashpotLaw law, double max_dt_fraction) {
+  StepDamping table;
+  const double zeta0 = damping_ratio_for_restitution(e, law);
+  table.zeta.fill(zeta0);
+  // The lightest pair has the largest h: dt = f t_c gives h = f ω0 t_c.
+  table.h_max = max_dt_fraction * collision(zeta0, law).duration;
+  if (e >= 1.0 || !(table.h_max > 0)) return table;
+  const double spacing = table.h_max / double(StepDamping::kNodes - 1);
+  table.inv_spacing = 1.0 / spacing;
+  // Eight start positions: the averaged force leaves a spread of about 1 % at e = 0.1
+  // between them, so their mean is what an impact at a random moment gives.
+  constexpr int kPhases = 8;
+  constexpr int kBisectionSteps = 48;
+  double previous = zeta0;
+  for (int node = 1; node < StepDamping::kNodes; ++node) {
+    const double h = spacing * double(node);
+    // A larger step dissipates more, so the previous node's ratio is usually too much:
+    // widen upwards until it is, then bisect.
+    double lo = 0.0, hi = previous;
+    for (int i = 0; i < 20 && stepped_restitution(hi, h, law, kPhases).mean > e; ++i) hi *= 1.25;
+    for (int it = 0; it < kBisectionSteps; ++it) {
+      const double mid = 0.5 * (lo + hi);
+      if (stepped_restitution(mid, h, law, kPhases).mean > e) lo = mid; else hi = mid;
+    }
+    previous = 0.5 * (lo + hi);
+    table.zeta[std::size_t(node)] = previous;
+  }
+  return table;
 }
 
 }  // namespace dem::contact

@@ -41,18 +41,55 @@ struct ContactForce {
   Vec3 force = Vec3::Zero();     // on i
   Vec3 torque_i = Vec3::Zero();
   Vec3 torque_j = Vec3::Zero();  // on the partner particle (unused for walls)
+  bool touching = false;         // the surfaces overlap during the step (touching())
 };
 
-// Normal force magnitude of the linear spring-dashpot, positive = repulsive:
-//   F_n = k δ − γ_n v_n,  γ_n = 2ζ√(k m*)   (v_n = v_rel·n < 0 while approaching)
-// clamped at 0 under DashpotLaw::kClamped.
-DEM_KERNEL double normal_force(const NormalParams& p, double overlap, double v_n, double gamma_n) {
-  const double f = p.stiffness * overlap - gamma_n * v_n;
-  return (p.law == DashpotLaw::kClamped && f < 0) ? 0.0 : f;
+// Whether a contact acts during the step: the overlap reached at either half step,
+// δ ± |v_n| dt/2, is positive (so a contact also acts from a gap it closes within half a step).
+DEM_KERNEL bool touching(double overlap, double v_n, double dt) {
+  return overlap + 0.5 * dt * std::abs(v_n) > 0;
 }
 
-DEM_KERNEL double normal_damping(const NormalParams& p, double m_eff) {
-  return 2.0 * p.damping_ratio * std::sqrt(p.stiffness * m_eff);
+struct NormalContact {
+  double force;     // repulsive spring-dashpot force, positive = repulsive
+  double coverage;  // the fraction of the step the surfaces overlap, in (0, 1]
+};
+
+// Linear spring-dashpot, F_n = k δ − γ_n v_n (v_n = v_rel·n < 0 while approaching),
+// clamped at 0 under DashpotLaw::kClamped, averaged over the step the force acts for.
+// A force evaluated once a step acts for the whole step; where the contact begins or ends
+// within it, it is the average over the step of the law along δ(s) = δ − v_n s,
+// s ∈ [−dt/2, dt/2], counting only where the law acts (δ > 0, and F > 0 when clamped).
+// Away from the ends it is the law itself. Without the average, the dashpot's jump at
+// first touch acts for a step whatever part of it the contact takes, and e = 0.1 varies
+// from 0.67 to 0.89 e with that moment; with it, from 0.99 to 1.01 (docs/physics.md).
+DEM_KERNEL NormalContact normal_force(const NormalParams& p, double overlap, double v_n, double gamma_n, double dt) {
+  const double half = 0.5 * dt * std::abs(v_n);  // |δ'| dt/2
+  const double top = overlap + half;             // the larger half-step overlap
+  if (!(top > 0)) return {0.0, 0.0};
+  const double bottom = overlap - half;
+  const double span = half + half;
+  const double law = p.stiffness * overlap - gamma_n * v_n;
+  NormalContact out;
+  out.coverage = bottom > 0 ? 1.0 : top / span;
+  if (p.law == DashpotLaw::kClamped && v_n > 0) {
+    // Leaving: the clamped law ends where the force reaches zero, which lies inside the
+    // overlap; the force runs from law − k·half to law + k·half over the step.
+    const double kh = p.stiffness * half;
+    const double force_top = law + kh;
+    out.force = law - kh > 0 ? law : (force_top > 0 ? 0.5 * force_top * (force_top / (kh + kh)) : 0.0);
+  } else {
+    // In contact for the part `coverage`, at the mean overlap top/2 there.
+    out.force = bottom > 0 ? law : out.coverage * (p.stiffness * (0.5 * top) - gamma_n * v_n);
+  }
+  return out;
+}
+
+// γ_n = 2ζ√(k m*), with ζ the damping ratio that returns the set restitution at this step
+// (StepDamping, restitution.hpp) for this pair's h = dt √(k/m*).
+DEM_KERNEL double normal_damping(const NormalParams& p, double m_eff, double dt) {
+  const double root = std::sqrt(p.stiffness * m_eff);
+  return 2.0 * p.step_damping.at(dt * p.stiffness / root) * root;
 }
 
 // Keeps a history vector in the current tangent plane as the contact turns: remove the
@@ -74,7 +111,11 @@ DEM_KERNEL void rotate_into_plane(Vec3& h, const Vec3& n) {
 
 // Cundall & Strack (Géotechnique 29 (1979) 47) tangential spring with Coulomb limit:
 //   ξ ← ξ + v_t dt,  F_t = −k_t ξ − γ_t v_t;  |F_t| ≤ μ F_n, and when sliding the spring
-//   is reset so that −k_t ξ − γ_t v_t equals the capped force.
+//   alone carries the capped force, −k_t ξ = F_t (the dashpot acts while sticking only,
+//   as in Cundall & Strack's model). Resetting the spring so that spring and dashpot
+//   together make the cap (LIGGGHTS' rule) stores the dashpot's force in the spring with
+//   the opposite sign; as the slip slows, that stored force cancels friction, and a
+//   sphere sliding onto a plane got 37 % of the impulse μ J_n at e = 0.1.
 // F_n here is the repulsive (spring-dashpot) part, so an adhesive contact at rest keeps
 // its friction.
 DEM_KERNEL Vec3 tangential_force(const TangentialParams& p, double k_n, double gamma_n, double fn,
@@ -88,7 +129,7 @@ DEM_KERNEL Vec3 tangential_force(const TangentialParams& p, double k_n, double g
   const double ft2 = ft.squaredNorm();
   if (ft2 > cap * cap) {
     ft *= cap / std::sqrt(ft2);
-    shear = -(ft + gamma_t * v_t) / k_t;
+    shear = -ft / k_t;
   }
   return ft;
 }
@@ -143,13 +184,15 @@ DEM_KERNEL Vec3 rolling_torque(const RollingParams& p, double k_n, double fn, co
   }
 }
 
-// The whole contact law for one contact in contact (overlap > 0) or bridged (gap < s_c).
+// The whole contact law for one contact touching during the step (touching()) or bridged
+// (gap < s_c). A contact that is neither drops its history.
 template <RollingModel kRoll, bool kBridge>
 DEM_KERNEL ContactForce evaluate_contact(const InteractionParams& p, const ContactGeometry& g, double dt,
                                      ContactHistoryRef h) {
   ContactForce out;
   const Vec3& n = g.normal;
-  if (g.overlap <= 0) {
+  const double v_n = g.v_rel.dot(n);
+  if (!touching(g.overlap, v_n, dt)) {
     // Not touching: only an existing liquid bridge acts, until it ruptures at s_c.
     h.shear.setZero();
     h.roll.setZero();
@@ -163,12 +206,13 @@ DEM_KERNEL ContactForce evaluate_contact(const InteractionParams& p, const Conta
     }
     return out;
   }
-  const double v_n = g.v_rel.dot(n);
+  out.touching = true;
   const Vec3 v_t = g.v_rel - v_n * n;
   const double gamma_n = g.gamma_n;
-  const double fn = normal_force(p.normal, g.overlap, v_n, gamma_n);
+  const NormalContact normal = normal_force(p.normal, g.overlap, v_n, gamma_n, dt);
+  const double fn = normal.force;
   const Vec3 ft = tangential_force(p.tangential, p.normal.stiffness, gamma_n, fn, n, v_t, dt, h.shear);
-  double f_normal = fn - p.adhesion_force;
+  double f_normal = fn - p.adhesion_force * normal.coverage;
   if constexpr (kBridge) {
     h.bridge = 1;  // a bridge forms on contact
     f_normal -= liquid_bridge_force(p.bridge, g.r_eff, 0.0);

@@ -14,9 +14,11 @@ namespace dem::contact {
 struct NormalParams {
   double stiffness = 7000.0;  // k_n, N/m (the seed's Table 1)
   double restitution = 0.1;   // e, (0, 1]
-  DashpotLaw law = DashpotLaw::kUnclamped;  // kClamped = LIGGGHTS limitForce
-  // Derived by finalize(): ζ that gives `restitution` under `law`.
+  DashpotLaw law = DashpotLaw::kClamped;  // kClamped = LIGGGHTS limitForce (docs/physics.md: why)
+  // Derived by finalize(): ζ that gives `restitution` under `law` in continuous time, and
+  // the ζ that gives it through the core's time step, against the step (restitution.hpp).
   double damping_ratio = 0;
+  StepDamping step_damping;
 };
 
 // Cundall–Strack tangential spring with history and Coulomb cap.
@@ -59,8 +61,9 @@ struct InteractionParams {
   double reach() const { return bridge.enabled() ? bridge.rupture_distance : 0.0; }
 };
 
-// Fills the derived fields (damping ratio, rupture distance).
-void finalize(InteractionParams& p);
+// Fills the derived fields (damping ratios, rupture distance); the step table covers
+// steps up to `max_dt_fraction` of the contact time.
+void finalize(InteractionParams& p, double max_dt_fraction = 0.5);
 
 // Rejects bad parameters; `prefix` names the group ("pp" or "pw") in the error's field.
 Status validate(const InteractionParams& p, const std::string& prefix);

@@ -23,11 +23,51 @@
 // Ω = √(β² − ω0²); the force vanishes at
 //     t_c = ln[(ω0² + 2βλ₋)/(ω0² + 2βλ₊)] / (2Ω),   e = −δ'(t_c)/v0.
 // e(ζ) is monotone decreasing over ζ ∈ (0, ∞), so ζ is found by bisection.
+//
+// Those are the laws in continuous time. The core integrates them with a time step dt,
+// and at the jobs' step (about twenty steps per contact) the explicit dashpot, which acts
+// on the half-step velocity, dissipates more than the continuous law: e = 0.1 came out at
+// 0.081 sphere-wall and 0.067 sphere-sphere. StepDamping holds, for each step size
+// h = dt ω0, the damping ratio that gives e through the core's own integrator (its
+// kick-drift-kick step and its interval-averaged normal force, kernels.hpp), solved on
+// the exact one-dimensional recurrence of a head-on impact and averaged over where in a
+// step the contact begins (docs/physics.md, "The contact law at the jobs' time step").
+#include <array>
+
 #include "dem/types.hpp"
 
 namespace dem::contact {
 
 enum class DashpotLaw { kUnclamped, kClamped };
+
+// Damping ratio against h = dt·ω0 (ω0 = √(k/m*)), tabulated on [0, h_max] and linear in
+// between; h = 0 is the continuous law. Above h_max (a step the core refuses) the last value.
+struct StepDamping {
+  static constexpr int kNodes = 49;
+  double h_max = 0;
+  double inv_spacing = 0;
+  std::array<double, kNodes> zeta{};
+
+  double at(double h) const {
+    const double u = h * inv_spacing;
+    if (!(u < double(kNodes - 1))) return zeta[kNodes - 1];
+    const int k = int(u);
+    const double w = u - double(k);
+    return zeta[std::size_t(k)] + w * (zeta[std::size_t(k) + 1] - zeta[std::size_t(k)]);
+  }
+};
+
+// The table for restitution e under `law`, covering every step up to `max_dt_fraction` of
+// the contact time (the largest step the core accepts).
+StepDamping step_damping_for_restitution(double e, DashpotLaw law, double max_dt_fraction);
+
+// Restitution of a head-on impact integrated by the core's step at h = dt·ω0 with damping
+// ratio ζ, averaged over `phases` evenly spaced positions of the contact's start within a
+// step (phases = 1: the contact starts exactly at a step). Also gives the spread.
+struct SteppedImpact {
+  double mean = 0, min = 0, max = 0;
+};
+SteppedImpact stepped_restitution(double zeta, double h, DashpotLaw law, int phases);
 
 // Damping ratio ζ > 0 (above 1 for clamped e < e^{-2}) that gives restitution e ∈ (0, 1] under `law`.
 double damping_ratio_for_restitution(double e, DashpotLaw law);
