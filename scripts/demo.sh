@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # The main job on the embedded default: builds the project (scripts/setup.sh), starts demd
-# on a local SQLite file (loopback, no TLS or tokens: a single-user local set-up), submits
-# a small sweep of each kind — repose over adhesion, short feeder over speed — waits, and
-# prints angle of repose, porosity and alpha. Stops the server it started.
-#   DEM_DEMO_PRESET=quick (default) | test (seconds, for a quick look) | paper (hours)
-#   DEM_DEMO_DB=demo.db  DEM_DEMO_PORT=50561
+# on a local SQLite file (loopback, no TLS or tokens: a single-user local set-up), and
+# repeats the seed's central experiment: the angle of repose, the heap's porosity and the
+# short feeder's alpha = X/N at the seed's adhesion forces 0, 1e-6 and 5e-6 N, three seeds
+# each, printed as mean ± standard error over the seeds. Stops the server it started.
+#   DEM_DEMO_PRESET=quick (default, ~20 min on 2 cores) | test (seconds, the machinery
+#   only: its 6 mm particles are not physics) | paper (hours)
+#   DEM_DEMO_DB=demo.db  DEM_DEMO_PORT=50561  DEM_DEMO_SEEDS=3
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
@@ -36,17 +38,22 @@ wait_sweep() {  # polls until every job of the sweep has ended, printing progres
     sleep 2
   done
 }
-echo "== submitting: repose over adhesion force, short feeder over speed"
-repose=$(ctl sweep repose --preset "$preset" --vary adhesion_force=0,1e-6,5e-6)
-feeder=$(ctl sweep short_feeder --preset "$preset" --vary rps=0.4,0.6,0.82)
+seeds=${DEM_DEMO_SEEDS:-3}
+forces=0,1e-6,5e-6
+echo "== submitting: repose and short feeder at adhesion $forces N, $seeds seeds each"
+repose=$(ctl sweep repose --preset "$preset" --vary adhesion_force=$forces --replicates "$seeds")
+feeder=$(ctl sweep short_feeder --preset "$preset" --vary adhesion_force=$forces --replicates "$seeds")
+start=$(date +%s)
 wait_sweep "$repose"
 wait_sweep "$feeder"
+echo "   both sweeps done in $(( $(date +%s) - start )) s"
 echo
-echo "== repose: angle of repose and porosity against adhesion (sweep $repose)"
-ctl results --sweep "$repose" --format table
+echo "== repose: angle of repose and heap porosity against adhesion (sweep $repose; mean ± s.e. over seeds)"
+ctl results --sweep "$repose" --summary --columns repose_angle_deg,porosity,bulk_density_kg_m3,bond_number,settled
 echo
-echo "== short feeder: feed rate against speed (sweep $feeder)"
-ctl results --sweep "$feeder" --format table
+echo "== short feeder: alpha = X/N and hold-up against adhesion (sweep $feeder; mean ± s.e. over seeds)"
+ctl results --sweep "$feeder" --summary --columns alpha_g_per_rev,feed_rate_g_s,holdup_g,porosity,bond_number
 echo
-echo "== alpha = X/N of the short feeder (line through the origin)"
-ctl alpha --sweep "$feeder"
+echo "The seed (potato starch, 0 -> 5e-6 N): the angle and the porosity rise with adhesion and alpha falls."
+echo "The adhesion forces are the seed's, carried to the model's particle size at the seed's Bond number"
+echo "(adhesion_scaling=bond); bond_number is F_adh/(m g). A reduced-scale model: see docs/jobs.md."

@@ -364,6 +364,10 @@ int main(int argc, char** argv) {
   results->add_option("--sweep", sweep_id);
   bool series = false;
   results->add_flag("--series", series, "include time series (json only)");
+  bool summary = false;
+  std::string summary_columns;
+  results->add_flag("--summary", summary, "with --sweep: one row per point, mean ± standard error over its replicates");
+  results->add_option("--columns", summary_columns, "with --summary: the result fields to show, a,b,c (default: all)");
   auto* whoami = app.add_subcommand("whoami", "who the server takes you for: user, role, TLS");
   auto* del = app.add_subcommand("delete", "delete a finished job outside any sweep, with its results (admin)");
   del->add_option("id", id)->required();
@@ -706,6 +710,38 @@ int main(int argc, char** argv) {
       auto ctx = c.ctx();
       if (c.stub().GetSweep(ctx.get(), gr, &s).ok())
         for (const auto& a : s.axes()) axes.push_back(a.param());
+    }
+    if (summary) {
+      if (sweep_id == 0) return std::cerr << "demctl: results: --summary needs --sweep SID\n", kExitUsage;
+      std::vector<std::string> columns;
+      for (std::size_t at = 0; !summary_columns.empty() && at <= summary_columns.size();) {
+        const std::size_t comma = std::min(summary_columns.find(',', at), summary_columns.size());
+        if (comma > at) columns.push_back(summary_columns.substr(at, comma - at));
+        at = comma + 1;
+      }
+      v1::GetResultsResponse resp;
+      auto ctx = c.ctx();
+      const auto st = c.stub().GetResults(ctx.get(), req, &resp);
+      if (!st.ok()) return report(st, g);
+      const bool human = g.fmt() == Format::kTable;
+      const auto table = dem::client::summary_table(resp, axes, columns, human);
+      if (g.fmt() == Format::kJson) {
+        nlohmann::json rows = nlohmann::json::array();
+        for (const auto& row : table.rows) {
+          nlohmann::json o;
+          for (std::size_t k = 0; k < row.size() && k < table.header.size(); ++k) {
+            char* end = nullptr;
+            const double v = std::strtod(row[k].c_str(), &end);
+            if (!row[k].empty() && end && *end == '\0') o[table.header[k]] = dem::client::json_number(v);
+            else o[table.header[k]] = row[k];
+          }
+          rows.push_back(o);
+        }
+        print_json(rows);
+      } else {
+        std::cout << dem::client::render(table, g.fmt());
+      }
+      return kExitOk;
     }
     return print_results(c, g, req, axes);
   }

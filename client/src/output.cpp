@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdio>
 #include <ctime>
 #include <map>
 #include <set>
@@ -118,6 +119,91 @@ Table results_table(const v1::GetResultsResponse& r, const std::vector<std::stri
       row.push_back(it == values.end() ? "" : number(it->second));
     }
     row.push_back(e.error().message());
+    t.rows.push_back(std::move(row));
+  }
+  return t;
+}
+
+Table summary_table(const v1::GetResultsResponse& r, const std::vector<std::string>& axis_order,
+                    const std::vector<std::string>& columns, bool human) {
+  std::vector<std::string> axes = axis_order;
+  std::set<std::string> known(axes.begin(), axes.end());
+  std::vector<std::string> names = columns;
+  std::set<std::string> seen(names.begin(), names.end());
+  std::map<std::string, std::string> units;
+  for (const auto& e : r.entries()) {
+    for (const auto& [k, v] : e.sweep_point())
+      if (known.insert(k).second) axes.push_back(k);
+    for (const auto& s : e.result().scalars()) {
+      units[s.name()] = s.unit();
+      if (columns.empty() && seen.insert(s.name()).second) names.push_back(s.name());
+    }
+  }
+  // Points in the order they first appear; each point's values per column.
+  std::vector<std::vector<std::string>> points;
+  std::map<std::vector<std::string>, std::map<std::string, std::vector<double>>> values;
+  std::map<std::vector<std::string>, int> failed;
+  for (const auto& e : r.entries()) {
+    std::vector<std::string> key;
+    for (const auto& a : axes) {
+      auto it = e.sweep_point().find(a);
+      key.push_back(it == e.sweep_point().end() ? "" : it->second);
+    }
+    if (!values.count(key)) points.push_back(key);
+    auto& by_name = values[key];
+    if (e.state() != v1::JOB_STATE_SUCCEEDED) {
+      ++failed[key];
+      continue;
+    }
+    for (const auto& s : e.result().scalars())
+      if (std::isfinite(s.value())) by_name[s.name()].push_back(s.value());
+  }
+  auto sig4 = [](double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.4g", v);
+    return std::string(buf);
+  };
+  Table t;
+  t.header = axes;
+  t.header.push_back("n");
+  for (const auto& c : names) {
+    const std::string unit = units.count(c) && units[c] != "1" && !units[c].empty() ? " [" + units[c] + "]" : "";
+    if (human) {
+      t.header.push_back(c + unit);
+    } else {
+      t.header.push_back(c);
+      t.header.push_back(c + "_se");
+    }
+  }
+  t.header.push_back("not_succeeded");
+  for (const auto& key : points) {
+    std::vector<std::string> row = key;
+    const auto& by_name = values[key];
+    std::size_t n = 0;
+    for (const auto& [name, v] : by_name) n = std::max(n, v.size());
+    row.push_back(std::to_string(n));
+    for (const auto& c : names) {
+      auto it = by_name.find(c);
+      if (it == by_name.end() || it->second.empty()) {
+        row.push_back("");
+        if (!human) row.push_back("");
+        continue;
+      }
+      const std::vector<double>& v = it->second;
+      double mean = 0;
+      for (double x : v) mean += x / double(v.size());
+      double ss = 0;
+      for (double x : v) ss += (x - mean) * (x - mean);
+      const double se = v.size() > 1 ? std::sqrt(ss / double(v.size() - 1) / double(v.size())) : std::nan("");
+      if (human) {
+        row.push_back(v.size() > 1 ? sig4(mean) + " ± " + sig4(se) : sig4(mean));
+      } else {
+        row.push_back(number(mean));
+        row.push_back(number(se));
+      }
+    }
+    auto f = failed.find(key);
+    row.push_back(std::to_string(f == failed.end() ? 0 : f->second));
     t.rows.push_back(std::move(row));
   }
   return t;

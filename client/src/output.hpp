@@ -22,6 +22,11 @@ nlohmann::json json_number(double v);          // null for NaN/inf
 std::string iso_time(int64_t unix_ms);         // "" for 0
 
 Table results_table(const v1::GetResultsResponse& r, const std::vector<std::string>& axis_order);
+// One row per sweep point: over its succeeded replicates, each column's mean, its
+// standard error (sd/√n) and n; `columns` empty: every scalar. `human`: 4 significant
+// digits and "mean ± se" in one cell (csv keeps full precision in separate columns).
+Table summary_table(const v1::GetResultsResponse& r, const std::vector<std::string>& axis_order,
+                    const std::vector<std::string>& columns, bool human);
 nlohmann::json results_json(const v1::GetResultsResponse& r);
 Table jobs_table(const std::vector<v1::Job>& jobs);
 nlohmann::json job_json(const v1::Job& job);   // the proto JSON mapping, field names as in the proto

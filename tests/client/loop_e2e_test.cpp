@@ -39,7 +39,7 @@ class LoopEndToEnd : public ::testing::Test {
   int port_ = 0;
 };
 
-constexpr const char* kDem = " --preset test --set adhesion_scaling=area";
+constexpr const char* kDem = " --preset test --set adhesion_scaling=bond";
 constexpr const char* kLoop =
     " --candidates rolling_resistance,wall_adhesion --base-levels 4 --max-simulations 60 --rounds 1 --quiet";
 
@@ -68,7 +68,7 @@ TEST_F(LoopEndToEnd, HiddenRollingResistanceThroughTheServer) {
   EXPECT_EQ(r1["predicted"].get<int>(), 10);
   for (const auto& p : r1["base"]["fitted"]) EXPECT_TRUE(p["predicted"].is_number()) << p.dump();
   EXPECT_EQ(r1["reproduction"]["simulator"]["preset"], "test");
-  EXPECT_EQ(r1["reproduction"]["options"]["fixed_options"]["adhesion_scaling"], "area");
+  EXPECT_EQ(r1["reproduction"]["options"]["fixed_options"]["adhesion_scaling"], "bond");
 
   // Same dataset, same options: every run is in the database now, so nothing is simulated
   // and the report's numbers are the same (the DEM is deterministic, the loop too).

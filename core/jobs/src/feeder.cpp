@@ -569,6 +569,8 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
   add_scalar(r, "volumetric_efficiency", alpha / bound, "1");
   add_scalar(r, "mean_particles", mean_or_nan(np), "1");
   add_scalar(r, "coarse_grain_ratio", model->coarse_grain_ratio, "1");
+  add_scalar(r, "bond_number", model->bond_number_pp, "1");
+  add_scalar(r, "bond_number_wall", model->bond_number_pw, "1");
 
   std::vector<double> v;
   for (const Sample& x : samples) v.insert(v.end(), {x.t, x.t * p.rpm_scale(), x.discharged * 1e3});

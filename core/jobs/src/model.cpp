@@ -22,12 +22,15 @@ Result<Model> make_model(const v1::Params& p) {
   c.density = p.density();
   m.diameter = p.particle_diameter();
   m.coarse_grain_ratio = p.particle_diameter() / p.real_particle_diameter();
-  // Coarse-graining of the constant adhesion force (an explicit, recorded choice): the
-  // force as given ("none", what the seed did), or scaled with the contact area ("area",
-  // (d_model/d_real)^2, keeps the adhesive stress) or with the particle weight ("volume",
-  // ^3, keeps the Bond number F_adh / m g of the real powder).
+  // Coarse-graining of the constant adhesion force (an explicit, recorded choice): with
+  // the particle weight from the size the forces are given at ("bond", the default,
+  // (d_model/adhesion_reference_diameter)^3: the Bond number F_adh / m g of the seed's
+  // model particles at any model size), as given ("none", what the seed did at its
+  // size), with the contact area from the real powder ("area", (d_model/d_real)^2, keeps
+  // the adhesive stress) or with its weight ("volume", ^3, the real powder's Bond number).
   const std::string& scaling = p.adhesion_scaling();
-  m.adhesion_factor = scaling == "area"     ? std::pow(m.coarse_grain_ratio, 2)
+  m.adhesion_factor = scaling == "bond"     ? std::pow(p.particle_diameter() / p.adhesion_reference_diameter(), 3)
+                      : scaling == "area"   ? std::pow(m.coarse_grain_ratio, 2)
                       : scaling == "volume" ? std::pow(m.coarse_grain_ratio, 3)
                                             : 1.0;
 
@@ -65,6 +68,10 @@ Result<Model> make_model(const v1::Params& p) {
     m.size.diameter = m.diameter;
   }
   m.particle_mass = p.density() * sphere_volume(m.diameter);
+  // Bond numbers of the mean particle: adhesion over weight.
+  constexpr double kG = 9.81;
+  m.bond_number_pp = c.pp.adhesion_force / (m.particle_mass * kG);
+  m.bond_number_pw = c.pw.adhesion_force / (m.particle_mass * kG);
 
   // Time step: a fraction of the contact time of the lightest pair (two of the smallest
   // particles, m* = m/2), t_c from the linear spring-dashpot (restitution.hpp).
@@ -76,7 +83,9 @@ Result<Model> make_model(const v1::Params& p) {
   m.notes.push_back("reduced-scale model: d = " + fmt(m.diameter * 1e3) + " mm (coarse_grain_ratio d_model/d_real = " +
                     fmt(m.coarse_grain_ratio) + ")");
   m.notes.push_back("adhesion_scaling = " + scaling + ": particle-particle adhesion " + fmt(c.pp.adhesion_force) +
-                    " N (given " + fmt(p.adhesion_force()) + " N x " + fmt(m.adhesion_factor) + ")");
+                    " N (given " + fmt(p.adhesion_force()) + " N x " + fmt(m.adhesion_factor) +
+                    "), Bond number F_adh/(m g) " + fmt(m.bond_number_pp) + " particle-particle, " +
+                    fmt(m.bond_number_pw) + " particle-wall");
   m.notes.push_back("dt = " + fmt(c.dt) + " s = " + fmt(p.dt_fraction()) + " x contact time " +
                     fmt(m.contact_time) + " s of the lightest pair");
   return m;

@@ -16,7 +16,9 @@ struct Model {
   double diameter = 0;     // mean model diameter, m
   double particle_mass = 0;  // of a particle of the mean diameter, kg
   double coarse_grain_ratio = 0;  // d_model / d_real
-  double adhesion_factor = 1;     // (d_model / d_real)^{0, 2, 3}
+  double adhesion_factor = 1;     // the adhesion_scaling factor on the given forces
+  double bond_number_pp = 0;      // F_adh / (m g) of the mean particle, particle-particle
+  double bond_number_pw = 0;      // and particle-wall
   double contact_time = 0;        // of the lightest pair, s
   std::vector<std::string> notes;
 };

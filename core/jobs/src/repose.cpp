@@ -323,6 +323,8 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
   add_scalar(r, "kinetic_energy_rel", ke_rel, "1");
   add_scalar(r, "heap_apex_height_m", have_heap ? heap.mean_intercept : std::nan(""), "m");
   add_scalar(r, "coarse_grain_ratio", model->coarse_grain_ratio, "1");
+  add_scalar(r, "bond_number", model->bond_number_pp, "1");
+  add_scalar(r, "bond_number_wall", model->bond_number_pw, "1");
   std::vector<double> v;
   for (std::size_t k = 0; k < heap.sectors.size(); ++k) {
     const auto& sec = heap.sectors[k];

@@ -34,7 +34,7 @@ constexpr Default kCommon[] = {
     {"restitution", "0.1"},
     {"friction_pp", "0.36"},
     {"friction_pw", "0.7"},
-    {"limit_force", "false"},
+    {"limit_force", "true"},  // the dashpot never pulls (docs/physics.md: why)
     {"adhesion_force", "0"},
     {"rolling_friction", "0"},
     {"rolling_model", "epsd"},
@@ -45,7 +45,10 @@ constexpr Default kCommon[] = {
     {"size_distribution", "mono"},
     {"size_spread", "0.1"},
     {"real_particle_diameter", "4.54e-05"},
-    {"adhesion_scaling", "none"},
+    // The seed's forces are those of its 1.4982 mm model particles: kept at their Bond
+    // number at any model size (docs/physics.md, "Adhesion at the model's size").
+    {"adhesion_scaling", "bond"},
+    {"adhesion_reference_diameter", "0.0014982"},
     {"dt_fraction", "0.05"},
 };
 
@@ -234,7 +237,8 @@ Result<v1::JobSpec> resolve_spec(const v1::JobSpec& spec) {
   DEM_CHECK(check_one_of(p, "size_distribution", {"mono", "lognormal"}));
   DEM_CHECK(c.range("size_spread", 0, 0.5, false, "(sigma of ln d)"));
   DEM_CHECK(c.range("real_particle_diameter", 0, p.particle_diameter(), true, "m (at most particle_diameter)"));
-  DEM_CHECK(check_one_of(p, "adhesion_scaling", {"none", "area", "volume"}));
+  DEM_CHECK(check_one_of(p, "adhesion_scaling", {"bond", "none", "area", "volume"}));
+  DEM_CHECK(c.range("adhesion_reference_diameter", 0, 0.05, true, "m"));
   DEM_CHECK(c.range("dt_fraction", 0, 0.2, true, "of the contact time"));
   DEM_CHECK(c.range("skin", 0, 1, true, "particle diameters"));
   const double d = p.particle_diameter();
