@@ -2,11 +2,11 @@
 # The main job on the embedded default: builds the project (scripts/setup.sh), starts demd
 # on a local SQLite file (loopback, no TLS or tokens: a single-user local set-up), and
 # repeats the seed's central experiment: the angle of repose, the heap's porosity and the
-# short feeder's alpha = X/N at the seed's adhesion forces 0, 1e-6 and 5e-6 N, three seeds
+# short feeder's alpha = X/N at the ends of the seed's adhesion range, 0 and 5e-6 N, three seeds
 # each, printed as mean ± standard error over the seeds. Stops the server it started.
 #   DEM_DEMO_PRESET=quick (default, ~20 min on 2 cores) | test (seconds, the machinery
 #   only: its 6 mm particles are not physics) | paper (hours)
-#   DEM_DEMO_DB=demo.db  DEM_DEMO_PORT=50561  DEM_DEMO_SEEDS=3
+#   DEM_DEMO_DB=demo.db  DEM_DEMO_PORT=50561  DEM_DEMO_SEEDS=3  DEM_DEMO_FORCES=0,5e-6
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
@@ -39,7 +39,7 @@ wait_sweep() {  # polls until every job of the sweep has ended, printing progres
   done
 }
 seeds=${DEM_DEMO_SEEDS:-3}
-forces=0,1e-6,5e-6
+forces=${DEM_DEMO_FORCES:-0,5e-6}  # the ends of the seed's range (three levels: ~30 min at quick)
 echo "== submitting: repose and short feeder at adhesion $forces N, $seeds seeds each"
 repose=$(ctl sweep repose --preset "$preset" --vary adhesion_force=$forces --replicates "$seeds")
 feeder=$(ctl sweep short_feeder --preset "$preset" --vary adhesion_force=$forces --replicates "$seeds")

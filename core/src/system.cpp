@@ -163,13 +163,12 @@ Status System::add_particle(const Vec3& x, const Vec3& v, double radius) {
     return invalid_argument("radius", "particle radius must lie in (0, 0.5) m");
   if (!x.allFinite() || !v.allFinite()) return invalid_argument("position", "position and velocity must be finite");
   const double m = cfg_.density * 4.0 / 3.0 * kPi * radius * radius * radius;
-  // The lightest pair has m* = m/2; its contact time sets the largest stable step.
-  const double tc = contact::contact_time(cfg_.pp.normal.stiffness, 0.5 * m, cfg_.pp.normal.damping_ratio,
-                                          cfg_.pp.normal.law);
+  // The lightest pair has m* = m/2; its time scale sets the largest stable step.
+  const double tc = contact::step_time_scale(cfg_.pp.normal.stiffness, 0.5 * m);
   if (cfg_.dt > cfg_.max_dt_fraction * tc) {
     std::ostringstream msg;
     msg << "time step " << cfg_.dt << " s is too large for a particle of radius " << radius
-        << " m: its contact time is " << tc << " s with k_n = " << cfg_.pp.normal.stiffness
+        << " m: its spring's half period pi*sqrt(m*/k) is " << tc << " s with k_n = " << cfg_.pp.normal.stiffness
         << " N/m, and dt must not exceed " << cfg_.max_dt_fraction << " of it (" << cfg_.max_dt_fraction * tc
         << " s)";
     return invalid_argument("dt", msg.str());
@@ -1316,10 +1315,10 @@ Status System::advance(bool kick_pending, bool close) {
 
 Status System::set_time_step(double dt) {
   if (!(std::isfinite(dt) && dt > 0)) return invalid_argument("dt", "time step must be a finite number > 0 s");
-  const double tc = min_contact_time();
+  const double tc = min_step_time_scale();
   if (tc > 0 && dt > cfg_.max_dt_fraction * tc) {
     std::ostringstream msg;
-    msg << "time step " << dt << " s exceeds " << cfg_.max_dt_fraction << " of the shortest contact time " << tc << " s";
+    msg << "time step " << dt << " s exceeds " << cfg_.max_dt_fraction << " of the lightest pair's pi*sqrt(m*/k), " << tc << " s";
     return invalid_argument("dt", msg.str());
   }
   cfg_.dt = dt;
@@ -1392,10 +1391,9 @@ double System::max_speed() const {
   return std::sqrt(v2);
 }
 
-double System::min_contact_time() const {
+double System::min_step_time_scale() const {
   if (min_mass_ <= 0) return 0;
-  return contact::contact_time(cfg_.pp.normal.stiffness, 0.5 * min_mass_, cfg_.pp.normal.damping_ratio,
-                               cfg_.pp.normal.law);
+  return contact::step_time_scale(cfg_.pp.normal.stiffness, 0.5 * min_mass_);
 }
 
 }  // namespace dem

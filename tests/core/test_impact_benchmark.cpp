@@ -1,7 +1,7 @@
 // The DEM benchmark suite of Chung & Ooi (Granular Matter 13 (2011) 643, "Benchmark tests
 // for verifying discrete element modelling codes at particle impact level"), tests 1-8,
-// run through the core at the jobs' own time step: dt = 0.05 of the contact time of the
-// lightest pair (what make_model gives at the default dt_fraction). The impact conditions
+// run through the core at the jobs' own time step: dt = 0.06 π√(m*/k) of the lightest pair
+// (what make_model gives at the default dt_fraction; about 10 steps a contact at e = 0.1). The impact conditions
 // are the benchmark's (normal impacts, oblique impacts over the incident angle, impacts
 // with spin, two spheres of different size); the material is the seed's (linear spring
 // k = 7000 N/m, 1521 kg/m^3, 3 mm spheres), because the question here is whether the
@@ -30,7 +30,7 @@ namespace {
 constexpr double kK = 7000;       // N/m, the seed's Table 1
 constexpr double kRho = 1521;     // kg/m^3
 constexpr double kR = 1.5e-3;     // m, the quick preset's spheres
-constexpr double kJobStep = 0.05; // dt / t_c of the lightest pair (the jobs' dt_fraction)
+constexpr double kJobStep = 0.06; // dt / π√(m*/k) of the lightest pair (the jobs' dt_fraction)
 constexpr int kPhases = 4;        // start positions within a step
 
 struct Sphere {
@@ -58,8 +58,7 @@ struct Outcome {
 Outcome impact(const Material& mat, Sphere a, std::optional<Sphere> b, double phase) {
   const bool wall = !b.has_value();
   const double m_light = std::min(a.mass(), wall ? a.mass() : b->mass());
-  const double zeta = contact::damping_ratio_for_restitution(mat.restitution, mat.law);
-  SystemConfig c = test::base_config(kJobStep * contact::contact_time(kK, 0.5 * m_light, zeta, mat.law));
+  SystemConfig c = test::base_config(kJobStep * contact::step_time_scale(kK, 0.5 * m_light));
   c.density = kRho;
   c.skin = 0.2 * kR;
   for (auto* ip : {&c.pp, &c.pw}) {
@@ -199,7 +198,7 @@ TEST(ImpactBenchmark, Tests1And2ElasticNormalImpactOfTwoSpheresAndOfASphereOnAPl
     const std::optional<Sphere> b = wall ? std::nullopt : std::optional<Sphere>(Sphere{});
     const double m_eff = wall ? a.mass() : 0.5 * a.mass();
     const double w0 = std::sqrt(kK / m_eff);
-    const double dt = kJobStep * kPi / std::sqrt(kK / (0.5 * a.mass()));
+    const double dt = kJobStep * contact::step_time_scale(kK, 0.5 * a.mass());
     for (int k = 0; k < kPhases; ++k) {
       const Outcome got = impact(elastic, a, b, double(k) / kPhases);
       const double after = (got.a.v - (b ? got.b.v : Vec3::Zero())).z();

@@ -446,7 +446,7 @@ TEST(Validation, TimeStepTooLargeForTheStiffnessIsRefused) {
   const Status st = sys->add_particle(Vec3::Zero(), Vec3::Zero(), 0.5e-3);
   ASSERT_FALSE(st.ok());
   EXPECT_EQ(st.error().field, "dt");
-  EXPECT_NE(st.error().message.find("contact time"), std::string::npos);
+  EXPECT_NE(st.error().message.find("half period"), std::string::npos) << st.error().message;
   auto ok = test::make(test::base_config(1e-6));
   EXPECT_TRUE(ok->add_particle(Vec3::Zero(), Vec3::Zero(), 0.5e-3).ok());
 }

@@ -41,8 +41,9 @@ struct SystemConfig {
   contact::InteractionParams pp;        // particle–particle
   contact::InteractionParams pw;        // particle–wall
   double max_speed = 100;               // m/s; faster means the run has blown up
-  // The step must resolve a collision: dt ≤ max_dt_fraction · t_c (t_c of the lightest
-  // pair). 0.2 gives at least five steps per contact.
+  // The step must resolve a collision: dt ≤ max_dt_fraction · π√(m*/k) of the lightest
+  // pair (contact::step_time_scale). 0.2 gives at least three steps per contact at e = 0.1
+  // under the clamped law, five without damping.
   double max_dt_fraction = 0.2;
   int threads = 0;                      // OpenMP threads (0 = OpenMP's default)
   // Fewer threads for a small system: at most one per this many particles (0: no limit).
@@ -209,7 +210,7 @@ class System {
   double max_speed() const;
 
   // Contact time of the lightest particle pair and the fraction dt/t_c in use.
-  double min_contact_time() const;
+  double min_step_time_scale() const;  // contact::step_time_scale() of the lightest pair
 
   // Checkpoint: the complete dynamic state (particles, contact history, lists, walls'
   // angles, insertion RNGs, counters). The set-up (config, walls, inserters) is not

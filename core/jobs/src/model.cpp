@@ -73,11 +73,12 @@ Result<Model> make_model(const v1::Params& p) {
   m.bond_number_pp = c.pp.adhesion_force / (m.particle_mass * kG);
   m.bond_number_pw = c.pw.adhesion_force / (m.particle_mass * kG);
 
-  // Time step: a fraction of the contact time of the lightest pair (two of the smallest
-  // particles, m* = m/2), t_c from the linear spring-dashpot (restitution.hpp).
+  // Time step: a fraction of the spring's half period π√(m*/k) of the lightest pair (two
+  // of the smallest particles, m* = m/2); the damping is solved for that step.
   const double m_min = p.density() * sphere_volume(m.size.smallest());
+  m.step_time_scale = contact::step_time_scale(c.pp.normal.stiffness, 0.5 * m_min);
   m.contact_time = contact::contact_time(c.pp.normal.stiffness, 0.5 * m_min, c.pp.normal.damping_ratio, c.pp.normal.law);
-  c.dt = p.dt_fraction() * m.contact_time;
+  c.dt = p.dt_fraction() * m.step_time_scale;
   c.skin = p.skin() * m.size.smallest();
 
   m.notes.push_back("reduced-scale model: d = " + fmt(m.diameter * 1e3) + " mm (coarse_grain_ratio d_model/d_real = " +
@@ -86,8 +87,9 @@ Result<Model> make_model(const v1::Params& p) {
                     " N (given " + fmt(p.adhesion_force()) + " N x " + fmt(m.adhesion_factor) +
                     "), Bond number F_adh/(m g) " + fmt(m.bond_number_pp) + " particle-particle, " +
                     fmt(m.bond_number_pw) + " particle-wall");
-  m.notes.push_back("dt = " + fmt(c.dt) + " s = " + fmt(p.dt_fraction()) + " x contact time " +
-                    fmt(m.contact_time) + " s of the lightest pair");
+  m.notes.push_back("dt = " + fmt(c.dt) + " s = " + fmt(p.dt_fraction()) + " x pi*sqrt(m*/k) " +
+                    fmt(m.step_time_scale) + " s of the lightest pair (" + fmt(m.contact_time / c.dt) +
+                    " steps a contact)");
   return m;
 }
 

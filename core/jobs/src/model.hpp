@@ -20,6 +20,7 @@ struct Model {
   double bond_number_pp = 0;      // F_adh / (m g) of the mean particle, particle-particle
   double bond_number_pw = 0;      // and particle-wall
   double contact_time = 0;        // of the lightest pair, s
+  double step_time_scale = 0;     // π√(m*/k) of the lightest pair, s (dt is measured in it)
   std::vector<std::string> notes;
 };
 

@@ -49,7 +49,9 @@ constexpr Default kCommon[] = {
     // number at any model size (docs/physics.md, "Adhesion at the model's size").
     {"adhesion_scaling", "bond"},
     {"adhesion_reference_diameter", "0.0014982"},
-    {"dt_fraction", "0.05"},
+    // Of π√(m*/k): h = dt ω0 = 0.19, the step the jobs took before the dashpot was clamped
+    // (0.05 of the unclamped contact time), about 10 steps a contact at e = 0.1.
+    {"dt_fraction", "0.06"},
 };
 
 // The seed's feeders (Figure 1, Table 1) and the dimensions the seed does not give.
@@ -109,7 +111,7 @@ const std::vector<PresetValues>& presets() {
         // 1.5e-3 m g d), 1.5 s settled one and brought the others to 1.3e-4 and 2.4e-4.
         {"settle_time_max", "1.5"}}},
       {"test",
-       {{"particle_diameter", "0.006"}, {"dt_fraction", "0.1"}},
+       {{"particle_diameter", "0.006"}, {"dt_fraction", "0.12"}},
        {{"feeder_length", "0.215"}, {"fill_time", "0.04"}, {"prefill_fraction", "0.6"},
         {"transient_revolutions", "2"}, {"steady_windows", "2"}, {"feed_window", "2"}},
        {{"feeder_length", "1.155"}, {"fill_time", "0.04"}, {"prefill_fraction", "0.6"},
@@ -239,7 +241,7 @@ Result<v1::JobSpec> resolve_spec(const v1::JobSpec& spec) {
   DEM_CHECK(c.range("real_particle_diameter", 0, p.particle_diameter(), true, "m (at most particle_diameter)"));
   DEM_CHECK(check_one_of(p, "adhesion_scaling", {"bond", "none", "area", "volume"}));
   DEM_CHECK(c.range("adhesion_reference_diameter", 0, 0.05, true, "m"));
-  DEM_CHECK(c.range("dt_fraction", 0, 0.2, true, "of the contact time"));
+  DEM_CHECK(c.range("dt_fraction", 0, 0.2, true, "of pi*sqrt(m*/k), the spring's half period"));
   DEM_CHECK(c.range("skin", 0, 1, true, "particle diameters"));
   const double d = p.particle_diameter();
 

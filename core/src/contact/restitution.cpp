@@ -114,8 +114,8 @@ StepDamping step_damping_for_restitution(double e, DashpotLaw law, double max_dt
   StepDamping table;
   const double zeta0 = damping_ratio_for_restitution(e, law);
   table.zeta.fill(zeta0);
-  // The lightest pair has the largest h: dt = f t_c gives h = f ω0 t_c.
-  table.h_max = max_dt_fraction * collision(zeta0, law).duration;
+  // The lightest pair has the largest h: dt = f π√(m*/k) gives h = f π.
+  table.h_max = max_dt_fraction * kPi;
   if (e >= 1.0 || !(table.h_max > 0)) return table;
   const double spacing = table.h_max / double(StepDamping::kNodes - 1);
   table.inv_spacing = 1.0 / spacing;

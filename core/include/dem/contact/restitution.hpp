@@ -33,6 +33,7 @@
 // the exact one-dimensional recurrence of a head-on impact and averaged over where in a
 // step the contact begins (docs/physics.md, "The contact law at the jobs' time step").
 #include <array>
+#include <cmath>
 
 #include "dem/types.hpp"
 
@@ -58,7 +59,7 @@ struct StepDamping {
 };
 
 // The table for restitution e under `law`, covering every step up to `max_dt_fraction` of
-// the contact time (the largest step the core accepts).
+// step_time_scale() (the largest step the core accepts).
 StepDamping step_damping_for_restitution(double e, DashpotLaw law, double max_dt_fraction);
 
 // Restitution of a head-on impact integrated by the core's step at h = dt·ω0 with damping
@@ -78,5 +79,11 @@ double restitution_for_damping_ratio(double zeta, DashpotLaw law);
 
 // Contact duration for stiffness k, reduced mass m_eff and damping ratio ζ.
 double contact_time(double k, double m_eff, double zeta, DashpotLaw law);
+
+// The time scale the time step is measured in: the spring's half period π√(m*/k). Not the
+// contact duration, which the damping and the dashpot law shorten (to 0.59 of it at
+// e = 0.1 under the clamped law): the step the integrator needs is set by the stiffness,
+// and the damping is solved for whatever step is used (StepDamping).
+inline double step_time_scale(double k, double m_eff) { return kPi * std::sqrt(m_eff / k); }
 
 }  // namespace dem::contact
