@@ -365,9 +365,10 @@ int main(int argc, char** argv) {
   bool series = false;
   results->add_flag("--series", series, "include time series (json only)");
   bool summary = false;
-  std::string summary_columns;
+  std::vector<std::string> summary_columns;
   results->add_flag("--summary", summary, "with --sweep: one row per point, mean ± standard error over its replicates");
-  results->add_option("--columns", summary_columns, "with --summary: the result fields to show, a,b,c (default: all)");
+  results->add_option("--columns", summary_columns, "with --summary: the result fields to show, a,b,c (default: all)")
+      ->delimiter(',');
   auto* whoami = app.add_subcommand("whoami", "who the server takes you for: user, role, TLS");
   auto* del = app.add_subcommand("delete", "delete a finished job outside any sweep, with its results (admin)");
   del->add_option("id", id)->required();
@@ -713,18 +714,12 @@ int main(int argc, char** argv) {
     }
     if (summary) {
       if (sweep_id == 0) return std::cerr << "demctl: results: --summary needs --sweep SID\n", kExitUsage;
-      std::vector<std::string> columns;
-      for (std::size_t at = 0; !summary_columns.empty() && at <= summary_columns.size();) {
-        const std::size_t comma = std::min(summary_columns.find(',', at), summary_columns.size());
-        if (comma > at) columns.push_back(summary_columns.substr(at, comma - at));
-        at = comma + 1;
-      }
       v1::GetResultsResponse resp;
       auto ctx = c.ctx();
       const auto st = c.stub().GetResults(ctx.get(), req, &resp);
       if (!st.ok()) return report(st, g);
       const bool human = g.fmt() == Format::kTable;
-      const auto table = dem::client::summary_table(resp, axes, columns, human);
+      const auto table = dem::client::summary_table(resp, axes, summary_columns, human);
       if (g.fmt() == Format::kJson) {
         nlohmann::json rows = nlohmann::json::array();
         for (const auto& row : table.rows) {

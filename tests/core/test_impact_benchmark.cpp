@@ -74,9 +74,11 @@ Outcome impact(const Material& mat, Sphere a, std::optional<Sphere> b, double ph
   const double below = wall ? 0.0 : b->radius;
   if (wall) test::add_plane(*sys, Vec3::Zero(), Vec3::UnitZ());
   EXPECT_TRUE(sys->add_particle(Vec3(0, 0, below + a.radius + gap), a.v, a.radius).ok());
-  if (!wall) EXPECT_TRUE(sys->add_particle(Vec3::Zero(), b->v, b->radius).ok());
   sys->mutable_particles().w[0] = a.w;  // in the order added until the first list build
-  if (!wall) sys->mutable_particles().w[1] = b->w;
+  if (!wall) {
+    EXPECT_TRUE(sys->add_particle(Vec3::Zero(), b->v, b->radius).ok());
+    sys->mutable_particles().w[1] = b->w;
+  }
   sys->invalidate_lists();
   Outcome out;
   int force_steps = 0;

@@ -48,7 +48,6 @@ constexpr double kRandomClosePacking = 0.64;
 // counts as steady (the hold-up of a steady feeder wanders by a few per cent with the
 // flights' phase; a barrel still filling drifts by tens of per cent).
 constexpr double kMaxHoldupDrift = 0.05;
-constexpr double kGravity = 9.81;
 constexpr double kMeshTile = 0.005;  // m, edge of the hopper-wall mesh tiles
 constexpr int kHopperArcStrips = 48;
 

@@ -69,9 +69,8 @@ Result<Model> make_model(const v1::Params& p) {
   }
   m.particle_mass = p.density() * sphere_volume(m.diameter);
   // Bond numbers of the mean particle: adhesion over weight.
-  constexpr double kG = 9.81;
-  m.bond_number_pp = c.pp.adhesion_force / (m.particle_mass * kG);
-  m.bond_number_pw = c.pw.adhesion_force / (m.particle_mass * kG);
+  m.bond_number_pp = c.pp.adhesion_force / (m.particle_mass * kGravity);
+  m.bond_number_pw = c.pw.adhesion_force / (m.particle_mass * kGravity);
 
   // Time step: a fraction of the spring's half period π√(m*/k) of the lightest pair (two
   // of the smallest particles, m* = m/2); the damping is solved for that step.

@@ -10,6 +10,8 @@
 
 namespace dem::jobs::detail {
 
+constexpr double kGravity = 9.81;  // m/s^2, the jobs' gravity (SystemConfig's default)
+
 struct Model {
   SystemConfig config;     // materials, dt, skin (domain and gravity set by the job)
   SizeDistribution size;   // of inserted particles

@@ -199,7 +199,7 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
   // Kinetic energy per particle in units of m g d (m of the mean particle).
   auto kinetic_rel = [&]() {
     const double n = double(sys.live_particles());
-    return n > 0 ? sys.kinetic_energy() / n / (model->particle_mass * 9.81 * d) : 0.0;
+    return n > 0 ? sys.kinetic_energy() / n / (model->particle_mass * kGravity * d) : 0.0;
   };
   guard.report(sys);
 

@@ -62,7 +62,7 @@ struct InteractionParams {
 };
 
 // Fills the derived fields (damping ratios, rupture distance); the step table covers
-// steps up to `max_dt_fraction` of the contact time.
+// steps up to `max_dt_fraction` of step_time_scale() (restitution.hpp).
 void finalize(InteractionParams& p, double max_dt_fraction = 0.5);
 
 // Rejects bad parameters; `prefix` names the group ("pp" or "pw") in the error's field.

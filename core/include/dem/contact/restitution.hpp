@@ -25,9 +25,9 @@
 // e(ζ) is monotone decreasing over ζ ∈ (0, ∞), so ζ is found by bisection.
 //
 // Those are the laws in continuous time. The core integrates them with a time step dt,
-// and at the jobs' step (about twenty steps per contact) the explicit dashpot, which acts
-// on the half-step velocity, dissipates more than the continuous law: e = 0.1 came out at
-// 0.081 sphere-wall and 0.067 sphere-sphere. StepDamping holds, for each step size
+// and at the jobs' step (h = dt ω0 = 0.19) the explicit dashpot, which acts on the
+// half-step velocity, dissipates more than the continuous law: e = 0.1 came out at 0.081
+// sphere-wall and 0.067 sphere-sphere. StepDamping holds, for each step size
 // h = dt ω0, the damping ratio that gives e through the core's own integrator (its
 // kick-drift-kick step and its interval-averaged normal force, kernels.hpp), solved on
 // the exact one-dimensional recurrence of a head-on impact and averaged over where in a
