@@ -270,3 +270,40 @@ TEST(ContactFrame, RigidRotationOfAPairRotatesItsForces) {
   const Vec3 expected = Eigen::AngleAxisd(omega * c.dt * double(steps), Vec3::UnitZ()) * f0;
   EXPECT_NEAR((f1 - expected).norm(), 0.0, 1e-3 * f0.norm()) << "f0 = " << f0.transpose() << " f1 = " << f1.transpose();
 }
+
+namespace {
+
+// The force loops are compiled for the model of particle pairs and walls together: with
+// liquid bridges or rolling resistance between particles only, a wall contact runs the
+// same loop and must act without them (it gave NaN: a bridge of zero volume).
+TEST(ContactLaw, AClassWithoutBridgesOrRollingIgnoresTheLoopsModel) {
+  contact::InteractionParams wall;  // no bridge, no rolling resistance
+  wall.adhesion_force = 6e-5;
+  contact::finalize(wall);
+  contact::ContactGeometry g{};
+  g.normal = Vec3::UnitZ();
+  g.overlap = 1e-6;
+  g.radius_i = kR;
+  g.r_eff = kR;
+  g.gamma_n = 1e-3;
+  g.v_rel = Vec3(0.01, 0, -0.1);
+  g.w_rel = Vec3(0, 5, 0);
+  auto eval = [&]<contact::RollingModel R, bool B>() {
+    Vec3 shear = Vec3::Zero(), roll = Vec3::Zero();
+    std::uint8_t bridge = 0;
+    const auto cf = contact::evaluate_contact<R, B>(wall, g, 1e-6, contact::ContactHistoryRef{shear, roll, bridge});
+    EXPECT_EQ(bridge, 0);
+    EXPECT_TRUE(roll.isZero());
+    return cf;
+  };
+  const auto plain = eval.template operator()<contact::RollingModel::kNone, false>();
+  ASSERT_TRUE(plain.force.allFinite());
+  for (const auto& cf : {eval.template operator()<contact::RollingModel::kNone, true>(),
+                         eval.template operator()<contact::RollingModel::kEpsd, true>(),
+                         eval.template operator()<contact::RollingModel::kCdt, false>()}) {
+    EXPECT_EQ(cf.force, plain.force);
+    EXPECT_EQ(cf.torque_i, plain.torque_i);
+  }
+}
+
+}  // namespace

@@ -213,15 +213,20 @@ DEM_KERNEL ContactForce evaluate_contact(const InteractionParams& p, const Conta
   const double fn = normal.force;
   const Vec3 ft = tangential_force(p.tangential, p.normal.stiffness, gamma_n, fn, n, v_t, dt, h.shear);
   double f_normal = fn - p.adhesion_force * normal.coverage;
+  // The loops are compiled for the model of particle pairs and walls together, so this
+  // class of contact may have no bridges (or no rolling resistance) of its own.
   if constexpr (kBridge) {
-    h.bridge = 1;  // a bridge forms on contact
-    f_normal -= liquid_bridge_force(p.bridge, g.r_eff, 0.0);
+    if (p.bridge.enabled()) {
+      h.bridge = 1;  // a bridge forms on contact
+      f_normal -= liquid_bridge_force(p.bridge, g.r_eff, 0.0);
+    }
   }
   out.force = f_normal * n + ft;
   const Vec3 n_x_ft = n.cross(ft);
   out.torque_i = -g.radius_i * n_x_ft;
   out.torque_j = -g.radius_j * n_x_ft;
   if constexpr (kRoll != RollingModel::kNone) {
+    if (p.rolling.model != kRoll) return out;
     const Vec3 m_r = rolling_torque<kRoll>(p.rolling, p.normal.stiffness, fn, g, dt, h.roll);
     out.torque_i += m_r;
     out.torque_j -= m_r;
