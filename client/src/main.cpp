@@ -18,6 +18,7 @@
 #include "dem/server/params_text.hpp"
 #include "dem/v1/service.grpc.pb.h"
 #include "loop_commands.hpp"
+#include "recheck.hpp"
 #include "output.hpp"
 
 namespace {
@@ -225,6 +226,15 @@ int watch(Client& c, const Global& g, int64_t id, FILE* out, v1::Job* final_job)
   return exit_for_state(last.state());
 }
 
+// Stale results are still shown (they are the record), but never silently.
+void warn_stale(const v1::GetResultsResponse& resp) {
+  int stale = 0;
+  for (const auto& e : resp.entries()) stale += e.stale();
+  if (stale > 0)
+    std::cerr << "demctl: " << stale << " of these results are stale (computed under another physics version than "
+              << "the server's; the cache no longer uses them): demctl recheck re-runs a sample to compare\n";
+}
+
 int print_results(Client& c, const Global& g, const v1::GetResultsRequest& req, const std::vector<std::string>& axes,
                   bool* any_failed = nullptr) {
   v1::GetResultsResponse resp;
@@ -238,6 +248,7 @@ int print_results(Client& c, const Global& g, const v1::GetResultsRequest& req, 
   int code = kExitOk;
   for (const auto& e : resp.entries())
     if (e.state() == v1::JOB_STATE_FAILED) code = kExitJobFailed;
+  warn_stale(resp);
   if (any_failed) *any_failed = code != kExitOk;
   return code;
 }
@@ -349,6 +360,8 @@ int main(int argc, char** argv) {
   list->add_option("--since", f_since, "created at or after (unix s or YYYY-MM-DD[THH:MM[:SS]] UTC)");
   list->add_option("--until", f_until, "created before");
   list->add_option("--limit", f_limit)->check(CLI::Range(1, 1000))->capture_default_str();
+  bool f_stale = false;
+  list->add_flag("--stale", f_stale, "only results of another physics version than the server's");
 
   int64_t id = 0, sweep_id = 0;
   auto* show = app.add_subcommand("show", "one job (or --sweep SID)");
@@ -369,6 +382,17 @@ int main(int argc, char** argv) {
   results->add_flag("--summary", summary, "with --sweep: one row per point, mean ± standard error over its replicates");
   results->add_option("--columns", summary_columns, "with --summary: the result fields to show, a,b,c (default: all)")
       ->delimiter(',');
+  dem::client::RecheckOptions recheck_opt;
+  auto* recheck = app.add_subcommand(
+      "recheck", "re-run a sample of stale results (other physics version) under the current physics; old vs new");
+  recheck->add_option("--sweep", recheck_opt.sweep_id, "only this sweep's stale jobs");
+  recheck->add_option("--sample", recheck_opt.sample, "jobs re-run, spread evenly over the stale ones")
+      ->check(CLI::Range(1, 100))
+      ->capture_default_str();
+  recheck->add_option("--columns", recheck_opt.columns, "result fields compared, a,b,c (default: each kind's headline)")
+      ->delimiter(',');
+  recheck->add_option("--owner", recheck_opt.owner, "who submits the re-runs (default: $USER)");
+  recheck->add_flag("--list", recheck_opt.list_only, "list the stale jobs, run nothing");
   auto* whoami = app.add_subcommand("whoami", "who the server takes you for: user, role, TLS");
   auto* del = app.add_subcommand("delete", "delete a finished job outside any sweep, with its results (admin)");
   del->add_option("id", id)->required();
@@ -452,15 +476,19 @@ int main(int argc, char** argv) {
   Client c(g, creds);
   const Format fmt = g.fmt();
 
-  if (*import_cmd || *datasets_cmd || *dataset_cmd || *loop_cmd || *synth_cmd) {
+  if (*import_cmd || *datasets_cmd || *dataset_cmd || *loop_cmd || *synth_cmd || *recheck) {
     dem::client::Connection conn{c.stub(), [&c](bool deadline) { return c.ctx(deadline); },
                                  [&g](const grpc::Status& st) { return report(st, g); }, g.server, fmt};
-    std::string owner = *import_cmd ? data_owner : dem_flags.owner;
+    std::string owner = *import_cmd ? data_owner : *recheck ? recheck_opt.owner : dem_flags.owner;
     if (owner.empty() && g.token.empty())
       if (const char* u = std::getenv("USER")) owner = u;
     dem_flags.owner = owner;
     std::string cmdline;
     for (int i = 0; i < argc; ++i) cmdline += (i ? " " : "") + std::string(argv[i]);
+    if (*recheck) {
+      recheck_opt.owner = owner;
+      return dem::client::recheck_command(conn, recheck_opt);
+    }
     if (*import_cmd) return dem::client::import_dataset(conn, import_file, import_name, import_source, owner);
     if (*datasets_cmd) return dem::client::list_datasets(conn, ds_limit);
     if (*dataset_cmd) return dem::client::show_dataset(conn, ds_which, ds_csv);
@@ -619,6 +647,7 @@ int main(int argc, char** argv) {
       req.set_created_before_unix_ms(t);
     }
     req.set_page_size(f_limit);
+    req.set_stale_only(f_stale);
     v1::ListJobsResponse resp;
     auto ctx = c.ctx();
     const auto st = c.stub().ListJobs(ctx.get(), req, &resp);
@@ -718,6 +747,7 @@ int main(int argc, char** argv) {
       auto ctx = c.ctx();
       const auto st = c.stub().GetResults(ctx.get(), req, &resp);
       if (!st.ok()) return report(st, g);
+      warn_stale(resp);
       const bool human = g.fmt() == Format::kTable;
       const auto table = dem::client::summary_table(resp, axes, summary_columns, human);
       if (g.fmt() == Format::kJson) {

@@ -105,6 +105,7 @@ Table results_table(const v1::GetResultsResponse& r, const std::vector<std::stri
   t.header.insert(t.header.end(), axes.begin(), axes.end());
   t.header.insert(t.header.end(), scalars.begin(), scalars.end());
   t.header.push_back("error");
+  t.header.push_back("stale");
   for (const auto& e : r.entries()) {
     std::vector<std::string> row = {std::to_string(e.job_id()), server::state_name(e.state()),
                                     std::to_string(e.replicate())};
@@ -119,6 +120,7 @@ Table results_table(const v1::GetResultsResponse& r, const std::vector<std::stri
       row.push_back(it == values.end() ? "" : number(it->second));
     }
     row.push_back(e.error().message());
+    row.push_back(e.stale() ? "stale" : "");
     t.rows.push_back(std::move(row));
   }
   return t;
@@ -226,7 +228,8 @@ json results_json(const v1::GetResultsResponse& r) {
                   {"state", server::state_name(e.state())},
                   {"replicate", e.replicate()},
                   {"sweep_point", point},
-                  {"scalars", scalars}};
+                  {"scalars", scalars},
+                  {"stale", e.stale()}};
     if (!series.empty()) entry["series"] = series;
     if (e.has_result() && e.result().has_provenance()) entry["provenance"] = proto_json(e.result().provenance());
     if (e.has_error()) entry["error"] = {{"field", e.error().field()}, {"message", e.error().message()}};
@@ -237,11 +240,14 @@ json results_json(const v1::GetResultsResponse& r) {
 
 Table jobs_table(const std::vector<v1::Job>& jobs) {
   Table t;
-  t.header = {"id", "kind", "state", "progress", "owner", "tag", "sweep", "created"};
+  t.header = {"id", "kind", "state", "progress", "owner", "tag", "sweep", "created", "physics"};
   for (const auto& j : jobs) {
+    std::string physics = j.physics_version().empty() ? "(none)" : j.physics_version();
+    if (j.stale()) physics += " stale";
     t.rows.push_back({std::to_string(j.id()), server::kind_name(j.kind()), server::state_name(j.state()),
                       std::to_string(static_cast<int>(std::lround(100 * j.progress().fraction()))) + "%", j.owner(),
-                      j.tag(), j.sweep_id() ? std::to_string(j.sweep_id()) : "", iso_time(j.created_unix_ms())});
+                      j.tag(), j.sweep_id() ? std::to_string(j.sweep_id()) : "", iso_time(j.created_unix_ms()),
+                      physics});
   }
   return t;
 }

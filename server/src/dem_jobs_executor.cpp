@@ -12,6 +12,7 @@ class DemJobsExecutor final : public JobExecutor {
   }
   std::string spec_hash(const v1::JobSpec& resolved) override { return jobs::spec_hash(resolved); }
   std::string code_version() override { return jobs::code_version(); }
+  std::string physics_version() override { return jobs::physics_version(); }
 };
 
 }  // namespace

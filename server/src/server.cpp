@@ -126,7 +126,7 @@ Expected<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config
     return invalid("executor", "unknown executor \"" + config.executor + "\" (local or slurm)");
   }
   impl->executor = std::move(executor);
-  auto store = Store::open(config.db_path);
+  auto store = Store::open(config.db_path, impl->executor->physics_version());
   if (!store.ok()) return store.error();
   impl->store = std::move(*store);
 

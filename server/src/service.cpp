@@ -289,6 +289,7 @@ Expected<NewJob> DemServiceImpl::prepare(const v1::JobSpec& spec, const std::str
   job.spec = spec;
   job.spec_hash = executor_.spec_hash(*resolved);
   job.code_version = executor_.code_version();
+  job.physics_version = executor_.physics_version();
   job.resolved = std::move(*resolved);
   job.resolved.set_tag(spec.tag());
   return job;

@@ -81,6 +81,7 @@ class SlurmExecutor final : public JobExecutor {
   Result<v1::JobSpec> resolve(const v1::JobSpec& spec) override { return local_->resolve(spec); }
   std::string spec_hash(const v1::JobSpec& resolved) override { return local_->spec_hash(resolved); }
   std::string code_version() override { return local_->code_version(); }
+  std::string physics_version() override { return local_->physics_version(); }
 
   Result<v1::JobResult> run(const v1::JobSpec&, const jobs::RunControl&) override {
     return job_error("the Slurm executor runs jobs through run_job (it needs the job id)");
@@ -348,6 +349,11 @@ Result<v1::JobResult> SlurmExecutor::run_job(const v1::JobSpec& resolved, const 
   if (text.empty() || !google::protobuf::util::JsonStringToMessage(text, &result, popt).ok()) {
     return job_error("Slurm job " + sid + " completed but " + result_file.string() +
                      (text.empty() ? " is missing or empty" : " is not a JobResult in JSON"));
+  }
+  // A result of other physics would be stored under this server's cache key: refused.
+  if (result.provenance().physics_version() != physics_version()) {
+    return job_error("demrun on the cluster computes physics version \"" + result.provenance().physics_version() +
+                     "\", demd has \"" + physics_version() + "\"; install the same build on both");
   }
   const std::string expected = code_version();
   if (!result.provenance().code_version().empty() && result.provenance().code_version() != expected) {

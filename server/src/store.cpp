@@ -161,6 +161,14 @@ ALTER TABLE measurements ADD COLUMN note TEXT NOT NULL DEFAULT '';
 ALTER TABLE measurements ADD COLUMN line INTEGER NOT NULL DEFAULT 0;
 ALTER TABLE measurements ADD COLUMN uncertainty_assumed INTEGER NOT NULL DEFAULT 0;
 )sql",
+    // 4: the cache key is spec hash + physics version (dem/physics_version.hpp), not the
+    // code version: results outlive commits that leave the physics alone. Jobs stored
+    // before it have no physics version, so no cache hit, and show as stale.
+    R"sql(
+ALTER TABLE jobs ADD COLUMN physics_version TEXT NOT NULL DEFAULT '';
+DROP INDEX jobs_cache;
+CREATE INDEX jobs_cache ON jobs(spec_hash, physics_version, state);
+)sql",
 };
 static_assert(std::size(kMigrations) == Store::kSchemaVersion);
 
@@ -169,7 +177,7 @@ constexpr const char* kJobColumns =
     "j.resolved_spec_json, j.spec_hash, j.code_version, j.created_unix_ms, j.started_unix_ms, "
     "j.finished_unix_ms, j.attempts, j.progress_fraction, j.progress_sim_time, j.progress_sim_time_end, "
     "j.progress_particles, j.progress_eta_s, j.progress_phase, j.error_field, j.error_message, "
-    "j.cached_from_job_id, j.replicate, j.cluster_job_id";
+    "j.cached_from_job_id, j.replicate, j.cluster_job_id, j.physics_version";
 constexpr const char* kJobFrom = " FROM jobs j JOIN owners o ON o.id = j.owner_id";
 
 ServiceError db_error(const Stmt& st) { return internal("database: " + st.error()); }
@@ -193,7 +201,8 @@ double nan_if_null(const Stmt& st, int i) {
   return st.col_null(i) ? std::numeric_limits<double>::quiet_NaN() : st.col_double(i);
 }
 
-v1::Job row_to_job(const Stmt& st) {
+// `physics_version`: the server's, against which a finished job is stale.
+v1::Job row_to_job(const Stmt& st, const std::string& physics_version) {
   v1::Job job;
   job.set_id(st.col_int(0));
   auto kind = parse_kind(st.col_text(1));
@@ -232,6 +241,8 @@ v1::Job row_to_job(const Stmt& st) {
   job.set_cached_from_job_id(st.col_null(24) ? 0 : st.col_int(24));
   job.set_replicate(static_cast<int32_t>(st.col_int(25)));
   job.set_cluster_job_id(st.col_text(26));
+  job.set_physics_version(st.col_text(27));
+  job.set_stale(job.state() == v1::JOB_STATE_SUCCEEDED && job.physics_version() != physics_version);
   return job;
 }
 
@@ -413,7 +424,7 @@ int64_t now_unix_ms() {
 Store::Store(std::unique_ptr<sql::Db> db) : db_(std::move(db)) {}
 Store::~Store() = default;
 
-Expected<std::unique_ptr<Store>> Store::open(const std::string& path) {
+Expected<std::unique_ptr<Store>> Store::open(const std::string& path, std::string physics_version) {
   auto db = sql::Db::open(path, kBusyTimeoutMs);
   if (!db.ok()) return db.error();
   auto dbp = std::make_unique<sql::Db>(std::move(*db));
@@ -423,15 +434,19 @@ Expected<std::unique_ptr<Store>> Store::open(const std::string& path) {
     if (auto o = dbp->exec(pragma); !o.ok()) return o.error();
   }
   std::unique_ptr<Store> store(new Store(std::move(dbp)));
+  store->physics_version_ = std::move(physics_version);
   if (auto o = store->migrate(); !o.ok()) return o.error();
   return store;
 }
 
 Outcome Store::migrate() {
   std::lock_guard lock(mutex_);
-  Stmt v(*db_, "PRAGMA user_version");
-  if (!v.step()) return db_error(v);
-  const int64_t version = v.col_int(0);
+  int64_t version = 0;
+  {  // finalized before the migrations: an open statement locks the schema (DROP INDEX)
+    Stmt v(*db_, "PRAGMA user_version");
+    if (!v.step()) return db_error(v);
+    version = v.col_int(0);
+  }
   if (version > kSchemaVersion) {
     return ServiceError{ServiceError::Code::kFailedPrecondition, "db",
                         "database schema version " + std::to_string(version) +
@@ -494,19 +509,20 @@ Expected<SubmitOutcome> Store::submit(const std::optional<NewSweep>& sweep, cons
   }
 
   Stmt cache(*db_,
-             "SELECT id FROM jobs WHERE spec_hash = ? AND code_version = ? AND state = 'SUCCEEDED' "
+             "SELECT id FROM jobs WHERE spec_hash = ? AND physics_version = ? AND physics_version != '' "
+             "AND state = 'SUCCEEDED' "
              "AND cached_from_job_id IS NULL ORDER BY id LIMIT 1");
   Stmt ins(*db_,
            "INSERT INTO jobs(sweep_id, kind, state, priority, owner_id, tag, sweep_point_json, replicate, "
            "spec_json, resolved_spec_json, spec_hash, code_version, seed, rerun, cached_from_job_id, "
-           "created_unix_ms, finished_unix_ms, progress_fraction) "
-           "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)");
+           "created_unix_ms, finished_unix_ms, progress_fraction, physics_version) "
+           "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)");
   int64_t queued_new = 0;
   for (const auto& job : jobs) {
     std::optional<int64_t> cached_from;
     if (!options.rerun) {
       cache.reset();
-      cache.bind(1, job.spec_hash).bind(2, job.code_version);
+      cache.bind(1, job.spec_hash).bind(2, job.physics_version);
       if (cache.step()) cached_from = cache.col_int(0);
       if (cache.failed()) return db_error(cache);
     }
@@ -521,7 +537,7 @@ Expected<SubmitOutcome> Store::submit(const std::optional<NewSweep>& sweep, cons
     ins.bind(13, static_cast<int64_t>(job.resolved.seed())).bind(14, options.rerun ? 1 : 0);
     ins.bind_opt(15, cached_from).bind(16, now);
     ins.bind_opt(17, cached_from ? std::optional<int64_t>(now) : std::nullopt);
-    ins.bind(18, cached_from ? 1.0 : 0.0);
+    ins.bind(18, cached_from ? 1.0 : 0.0).bind(19, job.physics_version);
     if (!ins.run()) return db_error(ins);
     const int64_t id = db_->last_insert_rowid();
     if (cached_from) {
@@ -588,7 +604,7 @@ Expected<v1::Job> Store::get_job(int64_t id) {
   std::lock_guard lock(mutex_);
   Stmt st(*db_, std::string("SELECT ") + kJobColumns + kJobFrom + " WHERE j.id = ?");
   st.bind(1, id);
-  if (st.step()) return row_to_job(st);
+  if (st.step()) return row_to_job(st, physics_version_);
   if (st.failed()) return db_error(st);
   return not_found("id", "no job " + std::to_string(id));
 }
@@ -604,6 +620,7 @@ Expected<v1::ListJobsResponse> Store::list_jobs(const v1::ListJobsRequest& req) 
   if (req.created_after_unix_ms() != 0) where += " AND j.created_unix_ms >= ?";
   if (req.created_before_unix_ms() != 0) where += " AND j.created_unix_ms < ?";
   if (req.page_token() != 0) where += " AND j.id < ?";
+  if (req.stale_only()) where += " AND j.state = 'SUCCEEDED' AND j.physics_version != ?";
   const int page = req.page_size() <= 0 ? kDefaultPageSize : std::min(req.page_size(), kMaxPageSize);
 
   std::lock_guard lock(mutex_);
@@ -617,6 +634,7 @@ Expected<v1::ListJobsResponse> Store::list_jobs(const v1::ListJobsRequest& req) 
   if (req.created_after_unix_ms() != 0) st.bind(i++, req.created_after_unix_ms());
   if (req.created_before_unix_ms() != 0) st.bind(i++, req.created_before_unix_ms());
   if (req.page_token() != 0) st.bind(i++, req.page_token());
+  if (req.stale_only()) st.bind(i++, physics_version_);
   st.bind(i++, static_cast<int64_t>(page + 1));
   v1::ListJobsResponse resp;
   while (st.step()) {
@@ -624,7 +642,7 @@ Expected<v1::ListJobsResponse> Store::list_jobs(const v1::ListJobsRequest& req) 
       resp.set_next_page_token(resp.jobs(page - 1).id());
       break;
     }
-    *resp.add_jobs() = row_to_job(st);
+    *resp.add_jobs() = row_to_job(st, physics_version_);
   }
   if (st.failed()) return db_error(st);
   return resp;
@@ -635,7 +653,7 @@ Expected<std::vector<v1::Job>> Store::sweep_jobs(int64_t sweep_id) {
   Stmt st(*db_, std::string("SELECT ") + kJobColumns + kJobFrom + " WHERE j.sweep_id = ? ORDER BY j.id");
   st.bind(1, sweep_id);
   std::vector<v1::Job> jobs;
-  while (st.step()) jobs.push_back(row_to_job(st));
+  while (st.step()) jobs.push_back(row_to_job(st, physics_version_));
   if (st.failed()) return db_error(st);
   return jobs;
 }
@@ -700,7 +718,7 @@ Expected<v1::GetResultsResponse> Store::results(const v1::GetResultsRequest& req
   Stmt st(*db_, std::string("SELECT ") + kJobColumns + kJobFrom + where + " ORDER BY j.id");
   st.bind(1, key);
   std::vector<v1::Job> jobs;
-  while (st.step()) jobs.push_back(row_to_job(st));
+  while (st.step()) jobs.push_back(row_to_job(st, physics_version_));
   if (st.failed()) return db_error(st);
   if (jobs.empty() && req.target_case() == v1::GetResultsRequest::kJobId)
     return not_found("job_id", "no job " + std::to_string(req.job_id()));
@@ -716,6 +734,8 @@ Expected<v1::GetResultsResponse> Store::results(const v1::GetResultsRequest& req
       auto r = load_result(*db_, job.id(), job.kind(), req.include_series());
       if (!r.ok()) return r.error();
       *e->mutable_result() = std::move(*r);
+      e->mutable_result()->mutable_provenance()->set_physics_version(job.physics_version());
+      e->set_stale(job.stale());
     }
   }
   return resp;
@@ -788,8 +808,16 @@ Expected<bool> Store::finish(int64_t id, int attempt, v1::JobState state, const 
   }
   if (!up.run()) return db_error(up);
   if (db_->changes() == 0) return false;  // stale: someone else owns this job now
-  if (result != nullptr)
+  if (result != nullptr) {
     if (auto o = store_result(*db_, id, *result); !o.ok()) return o.error();
+    // The key is the physics that computed it: a job queued before demd was upgraded
+    // and run after is stored under the new version, not the one it was queued with.
+    if (!result->provenance().physics_version().empty()) {
+      Stmt pv(*db_, "UPDATE jobs SET physics_version = ? WHERE id = ?");
+      pv.bind(1, result->provenance().physics_version()).bind(2, id);
+      if (!pv.run()) return db_error(pv);
+    }
+  }
   if (auto o = add_event(*db_, id, now, state_name(state), attempt, event_message); !o.ok()) return o.error();
   if (auto o = tx.commit(); !o.ok()) return o.error();
   return true;

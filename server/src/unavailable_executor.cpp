@@ -16,6 +16,7 @@ class UnavailableExecutor final : public JobExecutor {
   }
   std::string spec_hash(const v1::JobSpec&) override { return {}; }
   std::string code_version() override { return "none"; }
+  std::string physics_version() override { return "none"; }
 };
 
 }  // namespace

@@ -3,7 +3,7 @@
 add_executable(client_tests demctl_test.cpp tls_auth_test.cpp server_simulator_test.cpp
                             ${CMAKE_SOURCE_DIR}/client/src/server_simulator.cpp)
 target_include_directories(client_tests PRIVATE ${CMAKE_SOURCE_DIR}/client/src)
-target_link_libraries(client_tests PRIVATE dem_fake_executor dem_loop nlohmann_json::nlohmann_json GTest::gtest
+target_link_libraries(client_tests PRIVATE dem_fake_executor dem_loop nlohmann_json::nlohmann_json SQLite::SQLite3 GTest::gtest
                                            GTest::gtest_main)
 target_compile_definitions(client_tests PRIVATE DEMD_FAKE_PATH="$<TARGET_FILE:demd_fake>"
                                                 DEMCTL_PATH="$<TARGET_FILE:demctl>"

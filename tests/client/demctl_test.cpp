@@ -1,5 +1,6 @@
 // demctl as a script would use it: exit codes, stable csv/json, watch output when piped.
 #include <nlohmann/json.hpp>
+#include <sqlite3.h>
 
 #include <fstream>
 
@@ -92,7 +93,7 @@ TEST_F(DemctlTest, SweepResultsCsvAndAlphaJson) {
   // The csv header is a stable contract: fixed columns, then the axes in --vary order,
   // then the scalars, then error.
   EXPECT_EQ(sw.out.substr(0, sw.out.find('\n')),
-            "job_id,state,replicate,rps,adhesion_force,feed_rate_g_s,alpha_g_per_rev,error");
+            "job_id,state,replicate,rps,adhesion_force,feed_rate_g_s,alpha_g_per_rev,error,stale");
   EXPECT_EQ(std::count(sw.out.begin(), sw.out.end(), '\n'), 7);
   const auto list = demctl("list --format json --kind short_feeder --limit 1");
   ASSERT_EQ(list.code, 0) << list.err;
@@ -113,6 +114,36 @@ TEST_F(DemctlTest, SweepResultsCsvAndAlphaJson) {
   const auto res = demctl("results --sweep " + std::to_string(sid) + " --format json");
   ASSERT_EQ(res.code, 0);
   EXPECT_EQ(nlohmann::json::parse(res.out)["entries"].size(), 6u);
+}
+
+// A result of other physics (here: its physics version rewritten in the database, as a
+// demd upgrade leaves it) is listed as stale, warned about, and re-run by recheck.
+TEST_F(DemctlTest, StaleResultsAreShownAndRechecked) {
+  ASSERT_NE(port_, 0);
+  const auto sub = demctl("submit repose --preset test --set sim_time=0.1 --seed 4242 --wait --format json");
+  ASSERT_EQ(sub.code, 0) << sub.err;
+  const int64_t id = nlohmann::json::parse(sub.out)["entries"][0]["job_id"].get<int64_t>();
+  EXPECT_EQ(demctl("list --stale --format csv").out.find("stale"), std::string::npos);
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(dir_->file("c.db").c_str(), &db), SQLITE_OK);
+  sqlite3_busy_timeout(db, 5000);
+  const std::string q = "UPDATE jobs SET physics_version = 'old-physics' WHERE id = " + std::to_string(id);
+  ASSERT_EQ(sqlite3_exec(db, q.c_str(), nullptr, nullptr, nullptr), SQLITE_OK) << sqlite3_errmsg(db);
+  sqlite3_close(db);
+
+  const auto listed = demctl("list --stale --format csv");
+  ASSERT_EQ(listed.code, 0) << listed.err;
+  EXPECT_NE(listed.out.find(std::to_string(id) + ",repose,SUCCEEDED"), std::string::npos) << listed.out;
+  EXPECT_NE(listed.out.find("old-physics stale"), std::string::npos) << listed.out;
+  const auto shown = demctl("results " + std::to_string(id) + " --format csv");
+  EXPECT_NE(shown.err.find("stale"), std::string::npos) << shown.err;
+
+  const auto re = demctl("recheck --sample 1 --format csv");
+  ASSERT_EQ(re.code, 0) << re.err;
+  EXPECT_EQ(re.out.rfind("old_job,new_job,kind,old_physics,field,old,new,change,relative", 0), 0u) << re.out;
+  EXPECT_NE(re.out.find(std::to_string(id) + ","), std::string::npos) << re.out;
+  EXPECT_NE(re.out.find(",old-physics,repose_angle_deg,"), std::string::npos) << re.out;
+  EXPECT_NE(re.err.find("1 stale result"), std::string::npos) << re.err;
 }
 
 TEST_F(DemctlTest, CancelAQueuedJob) {

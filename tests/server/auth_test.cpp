@@ -70,10 +70,11 @@ TEST(Migration, Version1DatabaseGainsClusterIdsTokensAndDatasetColumns) {
     auto store = server::Store::open(dir.file("m.db"));
     ASSERT_TRUE(store.ok());
   }
-  // Roll the schema back to what a version-1 demd wrote: drop what migrations 2 and 3 add.
+  // Roll the schema back to what a version-1 demd wrote: drop what migrations 2 to 4 add.
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(dir.file("m.db").c_str(), &db), SQLITE_OK);
-  for (const char* q : {"DROP TABLE tokens", "DROP INDEX jobs_owner_state", "ALTER TABLE jobs DROP COLUMN cluster_job_id",
+  for (const char* q : {"DROP INDEX jobs_cache", "ALTER TABLE jobs DROP COLUMN physics_version",
+                        "CREATE INDEX jobs_cache ON jobs(spec_hash, code_version, state)", "DROP TABLE tokens", "DROP INDEX jobs_owner_state", "ALTER TABLE jobs DROP COLUMN cluster_job_id",
                         "ALTER TABLE sweeps DROP COLUMN points_json", "ALTER TABLE datasets DROP COLUMN sha256",
                         "ALTER TABLE datasets DROP COLUMN csv_text", "ALTER TABLE measurements DROP COLUMN feeder",
                         "ALTER TABLE measurements DROP COLUMN source", "ALTER TABLE measurements DROP COLUMN note",

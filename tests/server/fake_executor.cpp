@@ -142,6 +142,7 @@ Result<v1::JobResult> FakeExecutor::run(const v1::JobSpec& spec, const jobs::Run
   pv->set_spec_json(canonical(spec));
   pv->set_spec_hash(spec_hash(spec));
   pv->set_code_version(code_version());
+  pv->set_physics_version(physics_version());
   pv->set_seed(spec.seed());
   pv->set_preset(spec.preset());
   pv->set_host("test");

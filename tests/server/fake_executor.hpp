@@ -20,6 +20,7 @@ class FakeExecutor final : public server::JobExecutor {
   Result<v1::JobResult> run(const v1::JobSpec& resolved, const jobs::RunControl& control) override;
   std::string spec_hash(const v1::JobSpec& resolved) override;
   std::string code_version() override { return "fake-1"; }
+  std::string physics_version() override { return "fake-physics-1"; }
 
   static double expected_alpha(double adhesion_force) { return 2.0 - 1e5 * adhesion_force; }
 

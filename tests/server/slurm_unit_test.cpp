@@ -78,6 +78,7 @@ TEST(SlurmWorkDir, StartUpRemovesFoldersOfFinishedJobsAndDeleteRemovesAFailedOne
       j.resolved = j.spec;
       j.spec_hash = hash;
       j.code_version = "v";
+      j.physics_version = "p";
       return j;
     };
     server::SubmitOptions opt{0, "alice", false, 100};

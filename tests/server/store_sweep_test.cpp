@@ -153,6 +153,7 @@ NewJob new_job(double rps, const std::string& hash) {
   j.resolved.mutable_params()->set_rps(rps);
   j.spec_hash = hash;
   j.code_version = "v";
+  j.physics_version = "p";
   return j;
 }
 
@@ -225,6 +226,67 @@ TEST(Store, QueueOrderStaleFinishAndRecovery) {
   SubmitOptions rerun = low;
   rerun.rerun = true;
   EXPECT_FALSE(store->submit(std::nullopt, {new_job(0.6, "h2")}, rerun)->cached.front());
+}
+
+// The cache key is spec hash + physics version: a new commit (code version) with the same
+// physics reuses a result; other physics does not, and sees the stored one as stale, as
+// do jobs stored before the physics version existed (migration 4 leaves theirs empty).
+TEST(Store, CacheKeyIsThePhysicsVersionNotTheCommit) {
+  test::TempDir dir;
+  const auto path = dir.file("p.db");
+  int64_t first_id = 0;
+  {
+    auto store = std::move(*Store::open(path, "p"));
+    SubmitOptions opt{0, "alice", false, 100};
+    const auto submitted = store->submit(std::nullopt, {new_job(0.4, "h1"), new_job(0.5, "h2")}, opt);
+    ASSERT_TRUE(submitted.ok()) << submitted.error().to_string();
+    for (int i = 0; i < 2; ++i) {
+      auto claimed = store->claim_next();
+      ASSERT_TRUE(claimed.ok() && claimed->has_value());
+      if ((*claimed)->resolved.params().rps() == 0.4) first_id = (*claimed)->id;
+      ASSERT_TRUE(*store->finish_succeeded((*claimed)->id, (*claimed)->attempt, v1::JobResult{}));
+    }
+    const auto first = store->get_job(first_id);
+    ASSERT_TRUE(first.ok()) << first.error().to_string();
+    EXPECT_FALSE(first->stale());
+    EXPECT_EQ(first->physics_version(), "p");
+
+    NewJob later_commit = new_job(0.4, "h1");
+    later_commit.code_version = "w";
+    const auto again = store->submit(std::nullopt, {later_commit}, opt);
+    ASSERT_TRUE(again.ok()) << again.error().to_string();
+    EXPECT_TRUE(again->cached.front());
+    NewJob other_physics = new_job(0.4, "h1");
+    other_physics.physics_version = "q";
+    const auto other = store->submit(std::nullopt, {other_physics}, opt);
+    ASSERT_TRUE(other.ok()) << other.error().to_string();
+    EXPECT_FALSE(other->cached.front());
+  }
+  {
+    auto store = std::move(*Store::open(path, "q"));
+    const auto first = store->get_job(first_id);
+    ASSERT_TRUE(first.ok()) << first.error().to_string();
+    EXPECT_TRUE(first->stale());
+  }
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "UPDATE jobs SET physics_version = '' WHERE spec_hash = 'h2'", nullptr, nullptr, nullptr),
+            SQLITE_OK);
+  sqlite3_close(db);
+  auto store = std::move(*Store::open(path, "p"));
+  SubmitOptions opt{0, "alice", false, 100};
+  NewJob unversioned = new_job(0.5, "h2");
+  unversioned.physics_version = "";
+  const auto fresh = store->submit(std::nullopt, {unversioned}, opt);
+  ASSERT_TRUE(fresh.ok()) << fresh.error().to_string();
+  EXPECT_FALSE(fresh->cached.front());
+  v1::ListJobsRequest all;
+  all.set_page_size(100);
+  const auto listed = store->list_jobs(all);
+  ASSERT_TRUE(listed.ok()) << listed.error().to_string();
+  int stale = 0;
+  for (const auto& j : listed->jobs()) stale += j.stale();
+  EXPECT_EQ(stale, 1);  // the pre-version job; h1 is of this server's physics
 }
 
 TEST(Store, FullQueueRollsBackTheWholeRequest) {

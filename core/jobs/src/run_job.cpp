@@ -30,6 +30,7 @@ Result<v1::JobResult> run_job(const v1::JobSpec& spec, const RunControl& control
   pv.set_spec_json(canonical_spec_json(s));
   pv.set_spec_hash(spec_hash(s));
   pv.set_code_version(code_version());
+  pv.set_physics_version(physics_version());
   pv.set_seed(s.seed());
   pv.set_preset(s.preset());
   char host[256] = {};

@@ -15,6 +15,7 @@
 #include "dem/jobs/sha256.hpp"
 
 #include "dem/code_version.h"  // generated at build time: DEM_CODE_VERSION
+#include "dem/physics_version.hpp"
 
 namespace dem::jobs {
 namespace {
@@ -312,5 +313,6 @@ std::string canonical_spec_json(const v1::JobSpec& resolved) {
 std::string spec_hash(const v1::JobSpec& resolved) { return sha256_hex(canonical_spec_json(resolved)); }
 
 const char* code_version() { return DEM_CODE_VERSION; }
+const char* physics_version() { return kPhysicsVersion; }
 
 }  // namespace dem::jobs

@@ -40,6 +40,8 @@ class JobExecutor {
   // Cache key of a resolved spec.
   virtual std::string spec_hash(const v1::JobSpec& resolved) = 0;
   virtual std::string code_version() = 0;
+  // The model's version (dem/physics_version.hpp): with the spec hash, the cache key.
+  virtual std::string physics_version() = 0;
 
   // The pool calls this one; executors that run elsewhere override it.
   virtual Result<v1::JobResult> run_job(const v1::JobSpec& resolved, const jobs::RunControl& control,

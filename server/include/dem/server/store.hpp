@@ -24,7 +24,8 @@ struct NewJob {
   v1::JobSpec spec;       // as submitted
   v1::JobSpec resolved;   // after resolve()
   std::string spec_hash;
-  std::string code_version;
+  std::string code_version;     // provenance
+  std::string physics_version;  // the cache key with spec_hash
   std::map<std::string, std::string> sweep_point;
   int replicate = 0;
 };
@@ -87,10 +88,11 @@ struct TokenRecord {
 
 class Store {
  public:
-  static constexpr int kSchemaVersion = 3;
+  static constexpr int kSchemaVersion = 4;
 
-  // Opens (creating and migrating) the database.
-  static Expected<std::unique_ptr<Store>> open(const std::string& path);
+  // Opens (creating and migrating) the database. `physics_version`: the server's; a
+  // SUCCEEDED job stored under another one is reported stale (v1::Job.stale).
+  static Expected<std::unique_ptr<Store>> open(const std::string& path, std::string physics_version = "");
   ~Store();
   Store(const Store&) = delete;
   Store& operator=(const Store&) = delete;
@@ -98,8 +100,8 @@ class Store {
   int schema_version();
 
   // Inserts a sweep (when given) and its jobs in one transaction. A job whose spec hash
-  // and code version match a SUCCEEDED job is stored SUCCEEDED with its results copied,
-  // unless options.rerun.
+  // and physics version match a SUCCEEDED job is stored SUCCEEDED with its results
+  // copied, unless options.rerun.
   Expected<SubmitOutcome> submit(const std::optional<NewSweep>& sweep, const std::vector<NewJob>& jobs,
                                  const SubmitOptions& options);
 
@@ -161,6 +163,7 @@ class Store {
 
   std::mutex mutex_;  // one connection, serialised: SQLite allows one writer anyway
   std::unique_ptr<sql::Db> db_;
+  std::string physics_version_;
 };
 
 int64_t now_unix_ms();

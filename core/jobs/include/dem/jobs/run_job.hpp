@@ -49,7 +49,9 @@ Result<v1::JobResult> run_job(const v1::JobSpec& spec, const RunControl& control
 std::string canonical_spec_json(const v1::JobSpec& resolved);
 std::string spec_hash(const v1::JobSpec& resolved);
 
-// The code version compiled in (project version + git describe).
+// The code version compiled in (project version + git describe): provenance only.
 const char* code_version();
+// The physics version (dem/physics_version.hpp): with the spec hash, the cache key.
+const char* physics_version();
 
 }  // namespace dem::jobs
