@@ -6,6 +6,7 @@
 #include "dem/loop/loop.hpp"
 #include "dem/loop/synth.hpp"
 #include "dem/server/params_text.hpp"
+#include "emulator_commands.hpp"
 #include "server_simulator.hpp"
 
 #include "dem/code_version.h"  // generated at build time: DEM_CODE_VERSION
@@ -17,6 +18,19 @@ namespace {
 constexpr int kExitOk = 0;
 constexpr int kExitFailed = 1;  // the loop or a run failed
 constexpr int kExitUsage = 2;
+
+std::unique_ptr<ServerSimulator> make_simulator(Connection& c, const DemLoopFlags& dem, const std::string& tag) {
+  ServerSimulatorOptions o;
+  o.server = c.server;
+  o.preset = dem.preset;
+  o.owner = dem.owner;
+  o.tag = tag;
+  o.priority = dem.priority;
+  o.progress = &std::cerr;
+  return std::make_unique<ServerSimulator>(c.stub, [&c] { return c.context(true); }, o);
+}
+
+}  // namespace
 
 // --set key=value: numeric Params go to the fixed numbers, the rest (rolling_model, ...)
 // to the fixed options. Each is checked against spec.proto here, naming the key.
@@ -42,18 +56,6 @@ bool split_sets(const std::vector<std::string>& sets, loop::ParamMap& params, lo
   return true;
 }
 
-std::unique_ptr<ServerSimulator> make_simulator(Connection& c, const DemLoopFlags& dem, const std::string& tag) {
-  ServerSimulatorOptions o;
-  o.server = c.server;
-  o.preset = dem.preset;
-  o.owner = dem.owner;
-  o.tag = tag;
-  o.priority = dem.priority;
-  o.progress = &std::cerr;
-  return std::make_unique<ServerSimulator>(c.stub, [&c] { return c.context(true); }, o);
-}
-
-}  // namespace
 
 loop::Dataset to_loop_dataset(const v1::Dataset& d) {
   loop::Dataset out;
@@ -192,10 +194,28 @@ int run_loop_command(Connection& c, const std::string& which, const DemLoopFlags
   auto opt = loop::loop_options_from_flags(run);
   if (!opt.ok()) return std::cerr << "demctl: " << opt.error().to_string() << "\n", kExitUsage;
   if (!split_sets(dem.sets, opt->fixed_params, opt->fixed_options)) return kExitUsage;
-  auto sim = make_simulator(c, dem, "loop " + ds.name);
-  std::cerr << "demctl: loop on dataset " << d.id() << " \"" << ds.name << "\" (" << ds.rows.size()
-            << " measurements), DEM preset " << dem.preset << ", at most " << opt->max_simulations
-            << " simulations\n";
+  std::unique_ptr<loop::Simulator> sim;
+  if (!dem.emulator.empty()) {
+    auto data = fetch_emulator(c, dem.emulator);
+    if (!data.ok()) return std::cerr << "demctl: --emulator: " << data.error().to_string() << "\n", kExitFailed;
+    auto em = loop::Emulator::fit(*data);
+    if (!em.ok()) return std::cerr << "demctl: --emulator: " << em.error().to_string() << "\n", kExitFailed;
+    // The adhesion the loop explores stays inside the emulator's design.
+    for (const auto& in : data->inputs)
+      if (in.param == "adhesion_force") {
+        opt->adhesion_min_n = std::max(opt->adhesion_min_n, in.lo);
+        opt->adhesion_max_n = std::min(opt->adhesion_max_n, in.hi);
+      }
+    sim = std::make_unique<loop::EmulatorSimulator>(std::move(*em));
+    std::cerr << "demctl: loop on dataset " << d.id() << " \"" << ds.name << "\" (" << ds.rows.size()
+              << " measurements) with emulator " << dem.emulator << " (" << data->preset
+              << " preset; no DEM runs: a reduced model, its error table in the report)\n";
+  } else {
+    sim = make_simulator(c, dem, "loop " + ds.name);
+    std::cerr << "demctl: loop on dataset " << d.id() << " \"" << ds.name << "\" (" << ds.rows.size()
+              << " measurements), DEM preset " << dem.preset << ", at most " << opt->max_simulations
+              << " simulations\n";
+  }
   auto rep = loop::run_loop(ds, *sim, *opt);
   if (!rep.ok()) return std::cerr << "demctl: loop failed: " << rep.error().to_string() << "\n", kExitFailed;
   rep->reproduction["dataset_id"] = d.id();

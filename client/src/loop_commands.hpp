@@ -26,6 +26,10 @@ struct Connection {
   Format format = Format::kTable;
 };
 
+// --set key=value: numeric Params go to `params`, the rest (rolling_model, ...) to
+// `options`; each is checked against spec.proto, an error naming the key printed.
+bool split_sets(const std::vector<std::string>& sets, loop::ParamMap& params, loop::OptionMap& options);
+
 // The server's dataset as the loop's (rps 0 -> NaN).
 loop::Dataset to_loop_dataset(const v1::Dataset& dataset);
 
@@ -40,6 +44,7 @@ struct DemLoopFlags {
   std::string owner;
   std::vector<std::string> sets;  // key=value: fixed Params of every run
   int priority = 0;
+  std::string emulator;  // loop: answer from this stored emulator instead of running the DEM
 };
 
 // `demctl loop DATASET`: fetches the dataset, runs the loop with the DEM through demd.

@@ -19,6 +19,7 @@
 #include "dem/v1/service.grpc.pb.h"
 #include "loop_commands.hpp"
 #include "recheck.hpp"
+#include "emulator_commands.hpp"
 #include "output.hpp"
 
 namespace {
@@ -432,6 +433,8 @@ int main(int argc, char** argv) {
   dem::loop::RunFlags run_flags;
   loop_cmd->add_option("dataset", loop_dataset, "name or id of a stored dataset")->required();
   add_dem_flags(loop_cmd);
+  loop_cmd->add_option("--emulator", dem_flags.emulator,
+                       "answer from this stored emulator (demctl emulator list) instead of running the DEM");
   dem::loop::add_run_flags(*loop_cmd, run_flags);
   auto* synth_cmd = app.add_subcommand(
       "synth", "make a 'measured' dataset from the DEM with hidden model terms (the truth goes to its own file)");
@@ -440,6 +443,44 @@ int main(int argc, char** argv) {
   dem::loop::add_synth_flags(*synth_cmd, synth_flags);
   add_dem_flags(synth_cmd);
   synth_cmd->add_option("--import", synth_import, "also store the dataset on the server under this name");
+
+  // The emulator of the DEM (docs/loop.md, "The emulator").
+  auto* emu = app.add_subcommand("emulator", "an emulator of the DEM: build its design through demd, show, export, import");
+  emu->require_subcommand(1);
+  dem::client::EmulatorBuildOptions emu_opt;
+  std::string emu_which, emu_file, emu_owner;
+  auto* emu_build = emu->add_subcommand(
+      "build", "run the design (resumable: only runs the database lacks), fit, store on the server, print the error table");
+  emu_build->add_option("name", emu_opt.name, "emulator name: letters, digits, . _ -")->required();
+  emu_build->add_option("--preset", emu_opt.preset, "DEM preset of every run")
+      ->check(CLI::IsMember({"paper", "quick", "test"}))
+      ->capture_default_str();
+  emu_build->add_option("--inputs", emu_opt.inputs, "design inputs, adhesion_force first (docs/loop.md)")
+      ->delimiter(',')
+      ->capture_default_str();
+  emu_build->add_option("--experiments", emu_opt.experiments, "repose, short_feeder, long_feeder")
+      ->delimiter(',')
+      ->capture_default_str();
+  emu_build->add_option("--points", emu_opt.points, "Halton points (a larger design extends a smaller one)")
+      ->check(CLI::Range(1, 4096))
+      ->capture_default_str();
+  emu_build->add_option("--seeds", emu_opt.seeds, "replicate seeds of every point")->delimiter(',')->capture_default_str();
+  emu_build->add_option("--set", emu_opt.sets, "key=value: a Params field fixed in every run (repeatable)");
+  emu_build->add_option("--owner", emu_opt.owner, "who submits (default: $USER)");
+  emu_build->add_option("--priority", emu_opt.priority, "of the runs, -100..100")->check(CLI::Range(-100, 100));
+  emu_build->add_option("--out", emu_opt.out, "also write the emulator file here");
+  bool emu_no_wait = false, emu_no_submit = false;
+  emu_build->add_flag("--no-wait", emu_no_wait, "submit what is missing, store what is done, return");
+  emu_build->add_flag("--collect-only", emu_no_submit, "submit nothing: store what the database holds now");
+  auto* emu_show = emu->add_subcommand("show", "design, runs and leave-one-out error table of an emulator");
+  emu_show->add_option("emulator", emu_which, "a stored emulator's name, or a file (path with / or .json)")->required();
+  auto* emu_export = emu->add_subcommand("export", "write a stored emulator's file");
+  emu_export->add_option("name", emu_which)->required();
+  emu_export->add_option("file", emu_file)->required();
+  auto* emu_import = emu->add_subcommand("import", "store an emulator file on the server (under the name it holds)");
+  emu_import->add_option("file", emu_file)->required();
+  emu_import->add_option("--owner", emu_owner, "who stores it (default: $USER)");
+  auto* emu_list = emu->add_subcommand("list", "the stored emulators");
 
   try {
     app.parse(argc, argv);
@@ -476,15 +517,32 @@ int main(int argc, char** argv) {
   Client c(g, creds);
   const Format fmt = g.fmt();
 
-  if (*import_cmd || *datasets_cmd || *dataset_cmd || *loop_cmd || *synth_cmd || *recheck) {
+  if (*import_cmd || *datasets_cmd || *dataset_cmd || *loop_cmd || *synth_cmd || *recheck || *emu) {
     dem::client::Connection conn{c.stub(), [&c](bool deadline) { return c.ctx(deadline); },
                                  [&g](const grpc::Status& st) { return report(st, g); }, g.server, fmt};
-    std::string owner = *import_cmd ? data_owner : *recheck ? recheck_opt.owner : dem_flags.owner;
+    std::string owner = *import_cmd ? data_owner
+                        : *recheck  ? recheck_opt.owner
+                        : *emu_build ? emu_opt.owner
+                        : *emu_import ? emu_owner
+                                      : dem_flags.owner;
     if (owner.empty() && g.token.empty())
       if (const char* u = std::getenv("USER")) owner = u;
     dem_flags.owner = owner;
     std::string cmdline;
     for (int i = 0; i < argc; ++i) cmdline += (i ? " " : "") + std::string(argv[i]);
+    if (*emu) {
+      if (*emu_build) {
+        emu_opt.owner = owner;
+        emu_opt.wait = !emu_no_wait;
+        emu_opt.submit = !emu_no_submit;
+        emu_opt.command = cmdline;
+        return dem::client::emulator_build(conn, emu_opt);
+      }
+      if (*emu_show) return dem::client::emulator_show(conn, emu_which);
+      if (*emu_export) return dem::client::emulator_export(conn, emu_which, emu_file);
+      if (*emu_import) return dem::client::emulator_import(conn, emu_file, owner);
+      if (*emu_list) return dem::client::emulator_list(conn);
+    }
     if (*recheck) {
       recheck_opt.owner = owner;
       return dem::client::recheck_command(conn, recheck_opt);

@@ -16,16 +16,6 @@ namespace {
 
 constexpr double kResourceWaitS = 600;  // how long a full queue is waited out before giving up
 
-v1::JobKind kind_of(loop::Experiment e) {
-  switch (e) {
-    case loop::Experiment::kRepose: return v1::REPOSE;
-    case loop::Experiment::kShortFeeder: return v1::SHORT_FEEDER;
-    case loop::Experiment::kLongFeeder: return v1::LONG_FEEDER;
-    case loop::Experiment::kNone: break;
-  }
-  return v1::JOB_KIND_UNSPECIFIED;
-}
-
 // Shortest text that reads back as the same double: equal values give equal specs and
 // so equal spec hashes, which is what lets the database answer a repeated point.
 std::string number_text(double v) {
@@ -47,6 +37,16 @@ Error from_status(const grpc::Status& st, const std::string& what) {
 }
 
 }  // namespace
+
+v1::JobKind kind_of(loop::Experiment e) {
+  switch (e) {
+    case loop::Experiment::kRepose: return v1::REPOSE;
+    case loop::Experiment::kShortFeeder: return v1::SHORT_FEEDER;
+    case loop::Experiment::kLongFeeder: return v1::LONG_FEEDER;
+    case loop::Experiment::kNone: break;
+  }
+  return v1::JOB_KIND_UNSPECIFIED;
+}
 
 std::map<std::string, double> loop_observables(loop::Experiment experiment, const v1::JobResult& result) {
   std::map<std::string, double> scalars;

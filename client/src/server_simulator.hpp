@@ -68,6 +68,9 @@ class ServerSimulator final : public loop::Simulator {
   int max_sweep_jobs_ = 1000;
 };
 
+// The job kind that runs an experiment.
+v1::JobKind kind_of(loop::Experiment experiment);
+
 // Observable names of the loop from a job's result scalars: repose -> repose_angle_deg,
 // porosity, bulk_density_kg_m3; short feeder -> alpha_short, feed_rate_g_s; long feeder
 // -> alpha_long, feed_rate_g_s. Non-finite values are left out.

@@ -33,6 +33,7 @@ bool GaussianProcess::fit(const Eigen::MatrixXd& x, const Eigen::VectorXd& y, co
   const int n = static_cast<int>(x.rows()), d = static_cast<int>(x.cols());
   if (n < d + 2) return false;
   x_ = x;
+  y_ = y;
   xt_ = x.transpose();  // column i = point i, contiguous
   // Linear mean by least squares: the GP models what the plane misses, which keeps
   // extrapolation to the edges of the design sane.
@@ -106,6 +107,18 @@ double GaussianProcess::variance(const Eigen::VectorXd& x) const {
   for (int i = 0; i < xt_.cols(); ++i) k(i) = kernel_raw(x.data(), xt_.col(i).data());
   const double v = sf2_ - k.dot(llt_.solve(k));
   return std::max(0.0, v) * y_scale_ * y_scale_;
+}
+
+void GaussianProcess::leave_one_out(Eigen::VectorXd& mean, Eigen::VectorXd& var) const {
+  const int n = static_cast<int>(xt_.cols());
+  const Eigen::MatrixXd kinv = llt_.solve(Eigen::MatrixXd::Identity(n, n));
+  mean.resize(n);
+  var.resize(n);
+  for (int i = 0; i < n; ++i) {
+    const double d = kinv(i, i);
+    mean(i) = y_(i) - y_scale_ * alpha_(i) / d;
+    var(i) = y_scale_ * y_scale_ / d;
+  }
 }
 
 }  // namespace dem::loop

@@ -30,7 +30,8 @@ Role required_role(Rpc rpc) {
     case Rpc::kSubmitSweep:
     case Rpc::kCancelJob:
     case Rpc::kCancelSweep:
-    case Rpc::kImportDataset: return Role::kSubmitter;
+    case Rpc::kImportDataset:
+    case Rpc::kPutEmulator: return Role::kSubmitter;
     case Rpc::kDeleteJob: return Role::kAdmin;
     case Rpc::kGetJob:
     case Rpc::kListJobs:
@@ -41,7 +42,9 @@ Role required_role(Rpc rpc) {
     case Rpc::kFitAlpha:
     case Rpc::kWhoAmI:
     case Rpc::kGetDataset:
-    case Rpc::kListDatasets: return Role::kReader;
+    case Rpc::kListDatasets:
+    case Rpc::kGetEmulator:
+    case Rpc::kListEmulators: return Role::kReader;
   }
   return Role::kAdmin;
 }
@@ -64,6 +67,9 @@ const char* rpc_name(Rpc rpc) {
     case Rpc::kImportDataset: return "ImportDataset";
     case Rpc::kGetDataset: return "GetDataset";
     case Rpc::kListDatasets: return "ListDatasets";
+    case Rpc::kPutEmulator: return "PutEmulator";
+    case Rpc::kGetEmulator: return "GetEmulator";
+    case Rpc::kListEmulators: return "ListEmulators";
   }
   return "?";
 }

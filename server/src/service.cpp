@@ -11,6 +11,7 @@
 #include "dem/server/params_text.hpp"
 #include "dem/server/sweep.hpp"
 #include "dem/loop/dataset.hpp"
+#include "dem/loop/emulator.hpp"
 #include "sha256.hpp"
 
 namespace dem::server {
@@ -23,6 +24,7 @@ constexpr double kDefaultSignificance = 0.05;
 constexpr const char* kAnonymous = "anonymous";
 constexpr size_t kMaxDatasetName = 128;
 constexpr size_t kMaxDatasetBytes = 2u << 20;
+constexpr size_t kMaxEmulatorBytes = 3u << 20;  // under gRPC's 4 MiB message limit
 constexpr size_t kMaxDatasetRows = 100000;
 constexpr size_t kMaxSourceLength = 1024;
 
@@ -431,16 +433,26 @@ Outcome DemServiceImpl::fit_alpha(const v1::FitAlphaRequest& req, v1::FitAlphaRe
   return {};
 }
 
+namespace {
+
+// A stored object's name (`what`: "a dataset", "an emulator"): 1..128 of [A-Za-z0-9._-].
+Outcome check_name(const std::string& name, const std::string& what) {
+  if (name.empty() || name.size() > kMaxDatasetName)
+    return invalid("name", what + " name is 1..128 characters, got " + std::to_string(name.size()));
+  for (unsigned char c : name)
+    if (!(std::isalnum(c) || c == '.' || c == '_' || c == '-'))
+      return invalid("name", what + " name may hold only letters, digits, '.', '_' and '-'");
+  return {};
+}
+
+}  // namespace
+
 Outcome DemServiceImpl::import_dataset(const v1::ImportDatasetRequest& req, v1::Dataset& resp, const Principal* who) {
   if (draining_) return ServiceError{ServiceError::Code::kUnavailable, "", "the server is shutting down"};
   const std::string& name = req.name();
-  if (name.empty() || name.size() > kMaxDatasetName)
-    return invalid("name", "a dataset name is 1..128 characters, got " + std::to_string(name.size()));
-  for (unsigned char c : name)
-    if (!(std::isalnum(c) || c == '.' || c == '_' || c == '-'))
-      return invalid("name", "a dataset name may hold only letters, digits, '.', '_' and '-'");
+  if (auto o = check_name(name, "a dataset"); !o.ok()) return o;
   if (req.csv().size() > kMaxDatasetBytes)
-    return invalid("csv", "the file has " + std::to_string(req.csv().size()) + " bytes; at most 4 MiB is accepted");
+    return invalid("csv", "the file has " + std::to_string(req.csv().size()) + " bytes; at most 2 MiB is accepted");
   if (req.source().size() > kMaxSourceLength || !printable(req.source()))
     return invalid("source", "source must be at most 1024 printable characters");
   if (auto o = check_common(0, req.owner(), ""); !o.ok()) return o;
@@ -472,6 +484,43 @@ Outcome DemServiceImpl::import_dataset(const v1::ImportDatasetRequest& req, v1::
   if (!stored.ok()) return stored.error();
   log_line("dataset " + std::to_string(stored->id()) + " \"" + name + "\": " + std::to_string(ds.rows.size()) +
            " measurements imported by " + *owner);
+  resp = std::move(*stored);
+  return {};
+}
+
+Outcome DemServiceImpl::put_emulator(const v1::PutEmulatorRequest& req, v1::Emulator& resp, const Principal* who) {
+  if (draining_) return ServiceError{ServiceError::Code::kUnavailable, "", "the server is shutting down"};
+  const std::string& name = req.name();
+  if (auto o = check_name(name, "an emulator"); !o.ok()) return o;
+  if (req.json().size() > kMaxEmulatorBytes)
+    return invalid("json", "the file has " + std::to_string(req.json().size()) + " bytes; at most 3 MiB is accepted");
+  if (auto o = check_common(0, req.owner(), ""); !o.ok()) return o;
+  auto owner = submission_owner(req.owner(), who);
+  if (!owner.ok()) return owner.error();
+  // The loop's own reader: a file the server accepts is one every client can use.
+  const auto parsed_json = nlohmann::json::parse(req.json(), nullptr, false);
+  if (parsed_json.is_discarded()) return invalid("json", "not JSON");
+  auto parsed = loop::emulator_from_json(parsed_json);
+  if (!parsed.ok()) return invalid("json: " + parsed.error().field, parsed.error().message);
+  if (parsed->name != name)
+    return invalid("name", "the file is emulator \"" + parsed->name + "\", not \"" + name + "\"");
+  // Checked, not fitted: a fit costs the cube of the points, which is the client's to pay.
+  if (auto o = loop::check_emulator(*parsed); !o.ok()) return invalid("json: " + o.error().field, o.error().message);
+  v1::Emulator e;
+  e.set_name(name);
+  e.set_owner(*owner);
+  e.set_physics_version(parsed->physics_version);
+  e.set_preset(parsed->preset);
+  e.set_sha256(sha256_hex(req.json()));
+  e.set_runs(static_cast<int32_t>(parsed->runs.size()));
+  int ok = 0;
+  for (const auto& r : parsed->runs) ok += r.state == "succeeded";
+  e.set_succeeded_runs(ok);
+  e.set_json(req.json());
+  auto stored = store_.put_emulator(e, who == nullptr || who->role == Role::kAdmin);
+  if (!stored.ok()) return stored.error();
+  log_line("emulator \"" + name + "\": " + std::to_string(ok) + " of " + std::to_string(parsed->runs.size()) +
+           " runs, physics " + parsed->physics_version + ", stored by " + *owner);
   resp = std::move(*stored);
   return {};
 }
@@ -615,6 +664,26 @@ grpc::ServerUnaryReactor* DemServiceImpl::ListDatasets(grpc::CallbackServerConte
   if (req->page_size() < 0 || req->page_size() > 1000)
     return finish(ctx, invalid("page_size", "page_size must be 0..1000"));
   return finish(ctx, assign(store_.list_datasets(*req), *resp));
+}
+
+grpc::ServerUnaryReactor* DemServiceImpl::PutEmulator(grpc::CallbackServerContext* ctx,
+                                                      const v1::PutEmulatorRequest* req, v1::Emulator* resp) {
+  DEM_AUTHORIZE(Rpc::kPutEmulator);
+  return finish(ctx, put_emulator(*req, *resp, config_.no_auth ? nullptr : &*who));
+}
+
+grpc::ServerUnaryReactor* DemServiceImpl::GetEmulator(grpc::CallbackServerContext* ctx,
+                                                      const v1::GetEmulatorRequest* req, v1::Emulator* resp) {
+  DEM_AUTHORIZE(Rpc::kGetEmulator);
+  return finish(ctx, assign(store_.get_emulator(req->name()), *resp));
+}
+
+grpc::ServerUnaryReactor* DemServiceImpl::ListEmulators(grpc::CallbackServerContext* ctx,
+                                                        const v1::ListEmulatorsRequest* req,
+                                                        v1::ListEmulatorsResponse* resp) {
+  DEM_AUTHORIZE(Rpc::kListEmulators);
+  (void)req;
+  return finish(ctx, assign(store_.list_emulators(), *resp));
 }
 
 #undef DEM_AUTHORIZE

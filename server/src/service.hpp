@@ -53,6 +53,12 @@ class DemServiceImpl final : public v1::DemService::CallbackService {
                                        v1::Dataset* resp) override;
   grpc::ServerUnaryReactor* ListDatasets(grpc::CallbackServerContext* ctx, const v1::ListDatasetsRequest* req,
                                          v1::ListDatasetsResponse* resp) override;
+  grpc::ServerUnaryReactor* PutEmulator(grpc::CallbackServerContext* ctx, const v1::PutEmulatorRequest* req,
+                                        v1::Emulator* resp) override;
+  grpc::ServerUnaryReactor* GetEmulator(grpc::CallbackServerContext* ctx, const v1::GetEmulatorRequest* req,
+                                        v1::Emulator* resp) override;
+  grpc::ServerUnaryReactor* ListEmulators(grpc::CallbackServerContext* ctx, const v1::ListEmulatorsRequest* req,
+                                          v1::ListEmulatorsResponse* resp) override;
 
   // The handlers' bodies, callable without gRPC (and used by it). `who` is the caller
   // (nullptr: no authentication, the request's owner field is taken as given).
@@ -61,6 +67,7 @@ class DemServiceImpl final : public v1::DemService::CallbackService {
                        const Principal* who = nullptr);
   Outcome fit_alpha(const v1::FitAlphaRequest& req, v1::FitAlphaResponse& resp);
   Outcome import_dataset(const v1::ImportDatasetRequest& req, v1::Dataset& resp, const Principal* who = nullptr);
+  Outcome put_emulator(const v1::PutEmulatorRequest& req, v1::Emulator& resp, const Principal* who = nullptr);
 
   // The caller behind a call, or UNAUTHENTICATED / PERMISSION_DENIED for `rpc`. With
   // no_auth every caller is an admin named after the request's owner (or "anonymous").

@@ -169,6 +169,22 @@ ALTER TABLE jobs ADD COLUMN physics_version TEXT NOT NULL DEFAULT '';
 DROP INDEX jobs_cache;
 CREATE INDEX jobs_cache ON jobs(spec_hash, physics_version, state);
 )sql",
+    // 5: emulators of the DEM, each the file its build wrote (design, runs, provenance).
+    R"sql(
+CREATE TABLE emulators (
+  id INTEGER PRIMARY KEY,
+  name TEXT NOT NULL UNIQUE,
+  owner_id INTEGER NOT NULL REFERENCES owners(id),
+  physics_version TEXT NOT NULL,
+  preset TEXT NOT NULL,
+  sha256 TEXT NOT NULL,
+  runs INTEGER NOT NULL,
+  succeeded_runs INTEGER NOT NULL,
+  json TEXT NOT NULL,
+  created_unix_ms INTEGER NOT NULL,
+  updated_unix_ms INTEGER NOT NULL
+);
+)sql",
 };
 static_assert(std::size(kMigrations) == Store::kSchemaVersion);
 
@@ -1135,6 +1151,87 @@ Expected<v1::ListDatasetsResponse> Store::list_datasets(const v1::ListDatasetsRe
     }
     *resp.add_datasets() = row_to_dataset(st);
   }
+  if (st.failed()) return db_error(st);
+  return resp;
+}
+
+namespace {
+
+constexpr const char* kEmulatorSelect =
+    "SELECT e.name, o.name, e.physics_version, e.preset, e.created_unix_ms, e.updated_unix_ms, e.sha256, e.runs, "
+    "e.succeeded_runs FROM emulators e JOIN owners o ON o.id = e.owner_id";
+
+v1::Emulator row_to_emulator(const Stmt& st, const std::string& physics_version) {
+  v1::Emulator e;
+  e.set_name(st.col_text(0));
+  e.set_owner(st.col_text(1));
+  e.set_physics_version(st.col_text(2));
+  e.set_preset(st.col_text(3));
+  e.set_created_unix_ms(st.col_int(4));
+  e.set_updated_unix_ms(st.col_int(5));
+  e.set_sha256(st.col_text(6));
+  e.set_runs(static_cast<int32_t>(st.col_int(7)));
+  e.set_succeeded_runs(static_cast<int32_t>(st.col_int(8)));
+  e.set_stale(e.physics_version() != physics_version);
+  return e;
+}
+
+}  // namespace
+
+Expected<v1::Emulator> Store::put_emulator(const v1::Emulator& e, bool replace_any_owner) {
+  std::lock_guard lock(mutex_);
+  const int64_t now = now_unix_ms();
+  Transaction tx(*db_);
+  if (!tx.began()) return internal("database busy: " + db_->last_error());
+  auto owner = owner_id(e.owner(), now);
+  if (!owner.ok()) return owner.error();
+  {
+    Stmt cur(*db_, "SELECT o.name FROM emulators e JOIN owners o ON o.id = e.owner_id WHERE e.name = ?");
+    cur.bind(1, e.name());
+    if (cur.step() && cur.col_text(0) != e.owner() && !replace_any_owner)
+      return ServiceError{ServiceError::Code::kPermissionDenied, "name",
+                          "emulator \"" + e.name() + "\" belongs to " + cur.col_text(0) +
+                              ": only its owner or an admin may replace it"};
+    if (cur.failed()) return db_error(cur);
+  }
+  Stmt up(*db_,
+          "INSERT INTO emulators(name, owner_id, physics_version, preset, sha256, runs, succeeded_runs, json, "
+          "created_unix_ms, updated_unix_ms) VALUES (?,?,?,?,?,?,?,?,?,?) ON CONFLICT(name) DO UPDATE SET "
+          "owner_id = excluded.owner_id, physics_version = excluded.physics_version, preset = excluded.preset, "
+          "sha256 = excluded.sha256, runs = excluded.runs, succeeded_runs = excluded.succeeded_runs, "
+          "json = excluded.json, updated_unix_ms = excluded.updated_unix_ms");
+  up.bind(1, e.name()).bind(2, *owner).bind(3, e.physics_version()).bind(4, e.preset()).bind(5, e.sha256());
+  up.bind(6, static_cast<int64_t>(e.runs())).bind(7, static_cast<int64_t>(e.succeeded_runs())).bind(8, e.json());
+  up.bind(9, now).bind(10, now);
+  if (!up.run()) return db_error(up);
+  if (auto o = tx.commit(); !o.ok()) return o.error();
+  Stmt st(*db_, std::string(kEmulatorSelect) + " WHERE e.name = ?");
+  st.bind(1, e.name());
+  if (!st.step()) return db_error(st);
+  return row_to_emulator(st, physics_version_);
+}
+
+Expected<v1::Emulator> Store::get_emulator(const std::string& name) {
+  std::lock_guard lock(mutex_);
+  Stmt st(*db_, std::string(kEmulatorSelect) + " WHERE e.name = ?");
+  st.bind(1, name);
+  if (!st.step()) {
+    if (st.failed()) return db_error(st);
+    return not_found("name", "no emulator named \"" + name + "\"");
+  }
+  v1::Emulator e = row_to_emulator(st, physics_version_);
+  Stmt j(*db_, "SELECT json FROM emulators WHERE name = ?");
+  j.bind(1, name);
+  if (!j.step()) return db_error(j);
+  e.set_json(j.col_text(0));
+  return e;
+}
+
+Expected<v1::ListEmulatorsResponse> Store::list_emulators() {
+  std::lock_guard lock(mutex_);
+  Stmt st(*db_, std::string(kEmulatorSelect) + " ORDER BY e.name LIMIT 10000");
+  v1::ListEmulatorsResponse resp;
+  while (st.step()) *resp.add_emulators() = row_to_emulator(st, physics_version_);
   if (st.failed()) return db_error(st);
   return resp;
 }

@@ -146,6 +146,45 @@ TEST_F(DemctlTest, StaleResultsAreShownAndRechecked) {
   EXPECT_NE(re.err.find("1 stale result"), std::string::npos) << re.err;
 }
 
+// An emulator's design runs through demd; a second build submits nothing (every run is
+// found by its tag, seed and values); the file goes out and back in unchanged.
+TEST_F(DemctlTest, EmulatorBuildsResumesExportsAndImports) {
+  ASSERT_NE(port_, 0);
+  const std::string build =
+      "emulator build tiny --preset test --inputs adhesion_force,rolling_friction --experiments repose "
+      "--points 6 --seeds 1,2 --set sim_time=0.1";
+  const auto first = demctl(build + " --format csv");
+  ASSERT_EQ(first.code, 0) << first.err;
+  EXPECT_NE(first.err.find("sweep"), std::string::npos) << first.err;
+  EXPECT_NE(first.err.find("12/12 runs done"), std::string::npos) << first.err;
+  EXPECT_EQ(first.out.rfind("experiment,observable,points,runs,sim_sd,loo_rmse", 0), 0u) << first.out;
+  EXPECT_NE(first.out.find("repose,repose_angle_deg,6,12,"), std::string::npos) << first.out;
+
+  const auto again = demctl(build + " --format csv");
+  ASSERT_EQ(again.code, 0) << again.err;
+  EXPECT_EQ(again.err.find("sweep"), std::string::npos) << again.err;  // nothing submitted
+  EXPECT_NE(again.err.find("12 of 12 runs succeeded"), std::string::npos) << again.err;
+
+  const std::string file = dir_->file("tiny.json");
+  ASSERT_EQ(demctl("emulator export tiny " + file).code, 0);
+  std::ifstream in(file);
+  const auto j = nlohmann::json::parse(in);
+  EXPECT_EQ(j["format"], "dem-emulator/1");
+  EXPECT_EQ(j["runs"].size(), 12u);
+  EXPECT_EQ(j["physics_version"], "fake-physics-1");
+  EXPECT_GT(j["runs"][0]["job_id"].get<int64_t>(), 0);
+  const auto shown = demctl("emulator show " + file + " --format csv");
+  EXPECT_EQ(shown.code, 0) << shown.err;
+  EXPECT_NE(shown.out.find("repose,porosity,6,12,"), std::string::npos) << shown.out;
+  EXPECT_EQ(demctl("emulator import " + file).code, 0);
+  EXPECT_NE(demctl("emulator list --format csv").out.find("tiny,"), std::string::npos);
+
+  const auto bad_input = demctl("emulator build x --inputs adhesion_force,stickiness");
+  EXPECT_EQ(bad_input.code, 2);
+  EXPECT_NE(bad_input.err.find("stickiness"), std::string::npos);
+  EXPECT_NE(demctl("emulator show no-such-emulator").code, 0);
+}
+
 TEST_F(DemctlTest, CancelAQueuedJob) {
   ASSERT_NE(port_, 0);
   const auto sub = demctl("submit repose --preset test --set sim_time=100 --priority -100 --seed 77");

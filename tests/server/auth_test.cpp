@@ -70,10 +70,10 @@ TEST(Migration, Version1DatabaseGainsClusterIdsTokensAndDatasetColumns) {
     auto store = server::Store::open(dir.file("m.db"));
     ASSERT_TRUE(store.ok());
   }
-  // Roll the schema back to what a version-1 demd wrote: drop what migrations 2 to 4 add.
+  // Roll the schema back to what a version-1 demd wrote: drop what migrations 2 to 5 add.
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(dir.file("m.db").c_str(), &db), SQLITE_OK);
-  for (const char* q : {"DROP INDEX jobs_cache", "ALTER TABLE jobs DROP COLUMN physics_version",
+  for (const char* q : {"DROP TABLE emulators", "DROP INDEX jobs_cache", "ALTER TABLE jobs DROP COLUMN physics_version",
                         "CREATE INDEX jobs_cache ON jobs(spec_hash, code_version, state)", "DROP TABLE tokens", "DROP INDEX jobs_owner_state", "ALTER TABLE jobs DROP COLUMN cluster_job_id",
                         "ALTER TABLE sweeps DROP COLUMN points_json", "ALTER TABLE datasets DROP COLUMN sha256",
                         "ALTER TABLE datasets DROP COLUMN csv_text", "ALTER TABLE measurements DROP COLUMN feeder",
@@ -259,6 +259,24 @@ class AuthTest : public ::testing::Test {
         v1::ListDatasetsResponse r;
         return stub_->ListDatasets(&ctx, v1::ListDatasetsRequest{}, &r).error_code();
       }
+      case Rpc::kPutEmulator: {  // a fresh name each call: another's is PERMISSION_DENIED
+        const std::string name = "emu_" + std::to_string(++emulators_made_);
+        v1::PutEmulatorRequest req;
+        req.set_name(name);
+        req.set_json(emulator_json(name));
+        v1::Emulator r;
+        return stub_->PutEmulator(&ctx, req, &r).error_code();
+      }
+      case Rpc::kGetEmulator: {
+        v1::GetEmulatorRequest req;
+        req.set_name("sue_emu");
+        v1::Emulator r;
+        return stub_->GetEmulator(&ctx, req, &r).error_code();
+      }
+      case Rpc::kListEmulators: {
+        v1::ListEmulatorsResponse r;
+        return stub_->ListEmulators(&ctx, v1::ListEmulatorsRequest{}, &r).error_code();
+      }
     }
     return grpc::StatusCode::UNKNOWN;
   }
@@ -290,6 +308,13 @@ class AuthTest : public ::testing::Test {
       v1::Dataset ds;
       ASSERT_TRUE(stub_->ImportDataset(&dctx, dreq, &ds).ok());
       sue_dataset_ = ds.id();
+      grpc::ClientContext ectx;
+      context(ectx, tokens_["sue"]);
+      v1::PutEmulatorRequest ereq;
+      ereq.set_name("sue_emu");
+      ereq.set_json(emulator_json("sue_emu"));
+      v1::Emulator em;
+      ASSERT_TRUE(stub_->PutEmulator(&ectx, ereq, &em).ok());
     }
     ASSERT_TRUE(wait_until(
         [&] {
@@ -321,6 +346,13 @@ class AuthTest : public ::testing::Test {
   int64_t sue_job_ = 0, sue_done_job_ = 0, sue_sweep_ = 0, sue_dataset_ = 0;
   int datasets_made_ = 0;
   static constexpr const char* kDatasetCsv = "moisture_pct,observable,value,uncertainty\n8,repose_angle_deg,41,1\n";
+  // The smallest valid emulator file (docs/loop.md): a design, no runs yet.
+  static std::string emulator_json(const std::string& name) {
+    return R"({"format":"dem-emulator/1","name":")" + name +
+           R"(","preset":"test","design":{"points":1,"seeds":[1]},"inputs":[{"param":"adhesion_force",)"
+           R"("scale":"log10","lo":1e-8,"hi":3e-5}],"experiments":["repose"],"runs":[]})";
+  }
+  int emulators_made_ = 0;
 };
 
 TEST_F(AuthTest, EveryRoleAgainstEveryRpc) {
@@ -330,13 +362,14 @@ TEST_F(AuthTest, EveryRoleAgainstEveryRpc) {
   const std::vector<Rpc> rpcs = {Rpc::kSubmitJob, Rpc::kSubmitSweep, Rpc::kGetJob,     Rpc::kListJobs, Rpc::kGetSweep,
                                  Rpc::kListSweeps, Rpc::kWatchJob,   Rpc::kCancelJob,  Rpc::kCancelSweep,
                                  Rpc::kGetResults, Rpc::kFitAlpha,   Rpc::kWhoAmI,     Rpc::kDeleteJob,
-                                 Rpc::kImportDataset, Rpc::kGetDataset, Rpc::kListDatasets};
+                                 Rpc::kImportDataset, Rpc::kGetDataset, Rpc::kListDatasets,
+                                 Rpc::kPutEmulator, Rpc::kGetEmulator, Rpc::kListEmulators};
   // What each role may do with sue's jobs; a reader only reads, a submitter (sam) may
   // not touch sue's jobs, an admin may do anything.
   const std::set<Rpc> reads = {Rpc::kGetJob,   Rpc::kListJobs,  Rpc::kGetSweep, Rpc::kListSweeps,
                                Rpc::kWatchJob, Rpc::kGetResults, Rpc::kFitAlpha, Rpc::kWhoAmI,
-                               Rpc::kGetDataset, Rpc::kListDatasets};
-  const std::set<Rpc> submits = {Rpc::kSubmitJob, Rpc::kSubmitSweep, Rpc::kImportDataset};
+                               Rpc::kGetDataset, Rpc::kListDatasets, Rpc::kGetEmulator, Rpc::kListEmulators};
+  const std::set<Rpc> submits = {Rpc::kSubmitJob, Rpc::kSubmitSweep, Rpc::kImportDataset, Rpc::kPutEmulator};
   std::string revoked;
   {
     auto store = server::Store::open(config_.db_path);

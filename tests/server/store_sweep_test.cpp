@@ -307,3 +307,46 @@ TEST(Store, FullQueueRollsBackTheWholeRequest) {
 
 }  // namespace
 }  // namespace dem::server
+
+namespace dem::server {
+namespace {
+
+// One emulator per name; only its owner (or an admin) replaces it; another physics
+// version than the server's is stale.
+TEST(Store, EmulatorsArePerNameAndOwned) {
+  test::TempDir dir;
+  auto store = std::move(*Store::open(dir.file("e.db"), "p"));
+  v1::Emulator e;
+  e.set_name("quick");
+  e.set_owner("alice");
+  e.set_physics_version("p");
+  e.set_preset("quick");
+  e.set_json("{\"x\":1}");
+  e.set_runs(4);
+  e.set_succeeded_runs(3);
+  auto stored = store->put_emulator(e, false);
+  ASSERT_TRUE(stored.ok()) << stored.error().to_string();
+  EXPECT_FALSE(stored->stale());
+  EXPECT_TRUE(stored->json().empty());
+  v1::Emulator by_bob = e;
+  by_bob.set_owner("bob");
+  auto denied = store->put_emulator(by_bob, false);
+  ASSERT_FALSE(denied.ok());
+  EXPECT_EQ(denied.error().code, ServiceError::Code::kPermissionDenied);
+  by_bob.set_physics_version("q");
+  by_bob.set_json("{\"x\":2}");
+  ASSERT_TRUE(store->put_emulator(by_bob, true).ok());  // an admin may
+  auto got = store->get_emulator("quick");
+  ASSERT_TRUE(got.ok());
+  EXPECT_EQ(got->owner(), "bob");
+  EXPECT_EQ(got->json(), "{\"x\":2}");
+  EXPECT_TRUE(got->stale());
+  EXPECT_FALSE(store->get_emulator("other").ok());
+  auto list = store->list_emulators();
+  ASSERT_TRUE(list.ok());
+  ASSERT_EQ(list->emulators_size(), 1);
+  EXPECT_TRUE(list->emulators(0).json().empty());
+}
+
+}  // namespace
+}  // namespace dem::server

@@ -21,6 +21,10 @@ class GaussianProcess {
   // Variance of the latent function (what the simulator would give with infinitely
   // many replicates) at x.
   double variance(const Eigen::VectorXd& x) const;
+  // Leave-one-out predictions of the training values with the fitted hyperparameters
+  // (R&W eq. 5.12): per point the mean and variance of its value (its noise included)
+  // given all the others. The linear mean stays the full fit's.
+  void leave_one_out(Eigen::VectorXd& mean, Eigen::VectorXd& var) const;
   int dims() const { return static_cast<int>(length_.size()); }
   int points() const { return static_cast<int>(x_.rows()); }
   const Eigen::VectorXd& length_scales() const { return length_; }
@@ -31,7 +35,7 @@ class GaussianProcess {
   double kernel_raw(const double* a, const double* b) const;
   Eigen::VectorXd basis(const Eigen::VectorXd& x) const;
   Eigen::MatrixXd x_, xt_;
-  Eigen::VectorXd beta_, alpha_, length_, inv_length_;
+  Eigen::VectorXd y_, beta_, alpha_, length_, inv_length_;
   Eigen::LLT<Eigen::MatrixXd> llt_;
   double sf2_ = 1, y_scale_ = 1;
 };

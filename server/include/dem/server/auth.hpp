@@ -28,6 +28,7 @@ enum class Rpc {
   kSubmitJob, kSubmitSweep, kGetJob, kListJobs, kGetSweep, kListSweeps, kWatchJob,
   kCancelJob, kCancelSweep, kGetResults, kFitAlpha, kWhoAmI, kDeleteJob,
   kImportDataset, kGetDataset, kListDatasets,
+  kPutEmulator, kGetEmulator, kListEmulators,
 };
 Role required_role(Rpc rpc);
 const char* rpc_name(Rpc rpc);

@@ -88,7 +88,7 @@ struct TokenRecord {
 
 class Store {
  public:
-  static constexpr int kSchemaVersion = 4;
+  static constexpr int kSchemaVersion = 5;
 
   // Opens (creating and migrating) the database. `physics_version`: the server's; a
   // SUCCEEDED job stored under another one is reported stale (v1::Job.stale).
@@ -144,6 +144,12 @@ class Store {
   Expected<v1::Dataset> import_dataset(const NewDataset& dataset);
   Expected<v1::Dataset> get_dataset(int64_t id, const std::string& name);
   Expected<v1::ListDatasetsResponse> list_datasets(const v1::ListDatasetsRequest& request);
+
+  // Emulators, one per name: put_emulator inserts or replaces (PERMISSION_DENIED when the
+  // name is another owner's, unless replace_any_owner); stale = another physics version.
+  Expected<v1::Emulator> put_emulator(const v1::Emulator& emulator, bool replace_any_owner);
+  Expected<v1::Emulator> get_emulator(const std::string& name);
+  Expected<v1::ListEmulatorsResponse> list_emulators();
 
   // Tokens. add_token returns the token text, shown once; only its hash is kept.
   Expected<std::string> add_token(const std::string& user, Role role, int64_t expires_unix_ms,

@@ -1,0 +1,196 @@
+// The emulator (loop/include/dem/loop/emulator.hpp): its design (the Halton sequence,
+// Halton 1960, Numer. Math. 2, 84), its file, and its fit scored against a simulator
+// whose truth and input-dependent noise are known.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "dem/loop/emulator.hpp"
+
+using namespace dem;
+using namespace dem::loop;
+
+namespace {
+
+TEST(Emulator, RadicalInverseIsExact) {
+  EXPECT_EQ(radical_inverse(1, 2), 0.5);
+  EXPECT_EQ(radical_inverse(6, 2), 0.375);        // 110b -> 0.011b
+  EXPECT_EQ(radical_inverse(5, 3), 7.0 / 9.0);    // 12 (base 3) -> 0.21
+  EXPECT_EQ(radical_inverse(0, 7), 0.0);
+}
+
+EmulatorData design(int points, std::vector<std::string> params) {
+  EmulatorData d;
+  d.name = "t";
+  d.inputs = *emulator_inputs(params);
+  d.experiments = {Experiment::kRepose, Experiment::kShortFeeder};
+  d.points = points;
+  d.seeds = {1, 2};
+  return d;
+}
+
+TEST(Emulator, DesignGrowsAsAPrefixAndReposeHasNoSpeed) {
+  const auto small = design(8, {"adhesion_force", "rolling_friction", "rps"});
+  const auto large = design(16, {"adhesion_force", "rolling_friction", "rps"});
+  const auto a = small.design_runs(Experiment::kShortFeeder), b = large.design_runs(Experiment::kShortFeeder);
+  ASSERT_EQ(a.size(), 16u);
+  ASSERT_EQ(b.size(), 32u);
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i].params, b[i].params);
+    EXPECT_EQ(a[i].seed, b[i].seed);
+  }
+  const auto repose = small.design_runs(Experiment::kRepose);
+  EXPECT_EQ(repose[0].params.count("rps"), 0u);
+  EXPECT_EQ(repose[0].params.at("adhesion_force"), a[0].params.at("adhesion_force"));
+  // Point 1 is 1/2, 1/3, 1/5 of the first three axes: the log-centre of the adhesion
+  // range, a fifth of the way up the speed's.
+  EXPECT_NEAR(std::log10(a[0].params.at("adhesion_force")), 0.5 * (std::log10(1e-8) + std::log10(3e-5)), 1e-12);
+  EXPECT_DOUBLE_EQ(a[0].params.at("rolling_friction"), 0.4 / 3);
+  EXPECT_DOUBLE_EQ(a[0].params.at("rps"), 0.4 + 0.2 * 0.42);
+  // Rolling resistance runs as EPSD.
+  EXPECT_EQ(small.sim_point(Experiment::kRepose, repose[0].params).options.at("rolling_model"), "epsd");
+}
+
+TEST(Emulator, RefusesUnknownOrMisorderedInputs) {
+  EXPECT_FALSE(emulator_inputs({"adhesion_force", "stickiness"}).ok());
+  EXPECT_NE(emulator_inputs({"adhesion_force", "stickiness"}).error().message.find("stickiness"), std::string::npos);
+  EXPECT_FALSE(emulator_inputs({"rolling_friction"}).ok());
+  EXPECT_FALSE(emulator_inputs({"adhesion_force", "adhesion_force"}).ok());
+}
+
+// A known simulator on [0,1]^2: a smooth truth, noise sd rising 1 -> 3 along the first input.
+double truth(double u0, double u1) { return 20 + 8 * std::sin(2.5 * u0) + 4 * u1 * u1; }
+double noise_sd(double u0) { return 1 + 2 * u0; }
+
+EmulatorData simulated(int points, int replicates, std::uint64_t rng_seed, double truth_scale = 1.0) {
+  EmulatorData d = design(points, {"adhesion_force", "rolling_friction"});
+  d.experiments = {Experiment::kRepose};
+  d.seeds.clear();
+  for (int s = 1; s <= replicates; ++s) d.seeds.push_back(static_cast<std::uint64_t>(s));
+  d.physics_version = "p";
+  std::mt19937_64 rng(rng_seed);
+  std::normal_distribution<double> z;
+  for (auto run : d.design_runs(Experiment::kRepose)) {
+    const double u0 = (std::log10(run.params["adhesion_force"]) + 8) / (std::log10(3e-5) + 8);
+    const double u1 = run.params["rolling_friction"] / 0.4;
+    run.state = "succeeded";
+    run.physics_version = "p";
+    run.observables["repose_angle_deg"] = truth_scale * truth(u0, u1) + noise_sd(u0) * z(rng);
+    d.runs.push_back(run);
+  }
+  return d;
+}
+
+TEST(Emulator, FileRoundTripKeepsEveryRunBitForBit) {
+  const auto d = simulated(10, 2, 7);
+  auto back = emulator_from_json(nlohmann::json::parse(to_json(d).dump()));
+  ASSERT_TRUE(back.ok()) << back.error().to_string();
+  ASSERT_EQ(back->runs.size(), d.runs.size());
+  for (size_t i = 0; i < d.runs.size(); ++i) {
+    EXPECT_EQ(back->runs[i].params, d.runs[i].params);
+    EXPECT_EQ(back->runs[i].observables, d.runs[i].observables);
+  }
+  EXPECT_FALSE(emulator_from_json(nlohmann::json::parse(R"({"format":"other"})")).ok());
+  auto broken = to_json(d);
+  broken["inputs"][0]["lo"] = -1.0;
+  EXPECT_FALSE(emulator_from_json(broken).ok());
+}
+
+// Over 20 simulated emulators: the noise model finds the input-dependent noise, the
+// leave-one-out error is near the replicate mean's own noise, and its predictive sd is
+// calibrated (z RMS near 1, about 95 % coverage).
+TEST(Emulator, ScoresItselfInUnitsOfTheSimulationNoise) {
+  double z_sum = 0, cov_sum = 0, ratio_sum = 0, lo_sd = 0, hi_sd = 0;
+  const int trials = 20;
+  for (int t = 0; t < trials; ++t) {
+    auto em = Emulator::fit(simulated(40, 3, 100 + static_cast<std::uint64_t>(t)));
+    ASSERT_TRUE(em.ok()) << em.error().to_string();
+    const auto* o = em->find(Experiment::kRepose, "repose_angle_deg");
+    ASSERT_NE(o, nullptr);
+    EXPECT_EQ(o->points, 40);
+    z_sum += o->loo_z_rms;
+    cov_sum += o->loo_coverage95;
+    ratio_sum += o->loo_rmse_in_sim_sd / o->loo_floor_in_sim_sd;
+    Eigen::VectorXd u(2);
+    u << 0, 0.5;
+    lo_sd += o->noise.sd_at(u);
+    u << 1, 0.5;
+    hi_sd += o->noise.sd_at(u);
+  }
+  EXPECT_NEAR(lo_sd / trials, noise_sd(0), 0.3 * noise_sd(0));
+  EXPECT_NEAR(hi_sd / trials, noise_sd(1), 0.3 * noise_sd(1));
+  EXPECT_NEAR(z_sum / trials, 1.0, 0.2);
+  EXPECT_GT(cov_sum / trials, 0.88);
+  EXPECT_LT(ratio_sum / trials, 1.4);  // within 40 % of a perfect emulator's score
+}
+
+// A truth far rougher than the design resolves scores far above the floor: the table
+// tells a bad emulator from a good one.
+TEST(Emulator, AnUnresolvedTruthShowsInTheErrorTable) {
+  EmulatorData d = simulated(20, 2, 3, 0.0);
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> z;
+  for (auto& r : d.runs) {
+    const double u0 = (std::log10(r.params["adhesion_force"]) + 8) / (std::log10(3e-5) + 8);
+    r.observables["repose_angle_deg"] = 20 + 30 * std::sin(60 * u0) + 0.1 * z(rng);
+  }
+  auto em = Emulator::fit(d);
+  ASSERT_TRUE(em.ok());
+  const auto* o = em->find(Experiment::kRepose, "repose_angle_deg");
+  ASSERT_NE(o, nullptr);
+  EXPECT_GT(o->loo_rmse_in_sim_sd, 10 * o->loo_floor_in_sim_sd);
+}
+
+TEST(Emulator, RefusesRunsOfSeveralPhysicsVersions) {
+  auto d = simulated(10, 2, 1);
+  d.runs[3].physics_version = "q";
+  auto em = Emulator::fit(d);
+  ASSERT_FALSE(em.ok());
+  EXPECT_NE(em.error().message.find("physics"), std::string::npos);
+}
+
+// The loop's Simulator on an emulator: the truth within the error it states, a wider
+// error for fewer seeds, unset inputs at the base model's value, an input it lacks refused
+// by name, a point outside its box answered and warned about.
+TEST(Emulator, AnswersTheLoopAsASimulator) {
+  auto em = Emulator::fit(simulated(40, 3, 11));
+  ASSERT_TRUE(em.ok());
+  EmulatorSimulator sim(std::move(*em));
+  SimRequest req;
+  SimPoint p;
+  p.experiment = Experiment::kRepose;
+  p.params = {{"adhesion_force", std::pow(10.0, -8 + 0.3 * (std::log10(3e-5) + 8))}, {"rolling_friction", 0.2}};
+  req.points = {p};
+  req.seeds = {1, 2, 3};
+  auto out = sim.evaluate(req);
+  ASSERT_TRUE(out.ok()) << out.error().to_string();
+  const auto& est = (*out)[0].at("repose_angle_deg");
+  EXPECT_NEAR(est.mean, truth(0.3, 0.5), 3 * est.std_error);
+  EXPECT_GT(est.std_error, noise_sd(0.3) / std::sqrt(3.0) * 0.7);
+  req.seeds = {1};
+  EXPECT_GT((*sim.evaluate(req))[0].at("repose_angle_deg").std_error, est.std_error);
+  // rolling_friction unset: the base model's 0.
+  SimPoint base = p;
+  base.params.erase("rolling_friction");
+  SimPoint zero = p;
+  zero.params["rolling_friction"] = 0;
+  req.points = {base, zero};
+  auto both = sim.evaluate(req);
+  ASSERT_TRUE(both.ok());
+  EXPECT_EQ((*both)[0].at("repose_angle_deg").mean, (*both)[1].at("repose_angle_deg").mean);
+  SimPoint other = p;
+  other.params["liquid_bridge_volume"] = 1e-12;
+  req.points = {other};
+  auto refused = sim.evaluate(req);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.error().message.find("liquid_bridge_volume"), std::string::npos);
+  SimPoint outside = p;
+  outside.params["adhesion_force"] = 1e-3;
+  req.points = {outside};
+  ASSERT_TRUE(sim.evaluate(req).ok());
+  ASSERT_EQ(sim.warnings().size(), 1u);
+  EXPECT_NE(sim.warnings()[0].find("outside"), std::string::npos);
+}
+
+}  // namespace
