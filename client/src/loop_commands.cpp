@@ -1,8 +1,12 @@
 #include "loop_commands.hpp"
 
 #include <cmath>
+#include <fstream>
 #include <iostream>
+#include <map>
+#include <sstream>
 
+#include "dem/loop/emulator_loop.hpp"
 #include "dem/loop/loop.hpp"
 #include "dem/loop/synth.hpp"
 #include "dem/server/params_text.hpp"
@@ -185,37 +189,65 @@ int show_dataset(Connection& c, const std::string& which, bool csv) {
   return kExitOk;
 }
 
+namespace {
+
+// `demctl loop DATASET --emulator NAME`: the decision on the emulator (emulator_loop.hpp).
+int run_emulator_loop_command(Connection& c, const v1::Dataset& d, const loop::Dataset& ds, const DemLoopFlags& dem,
+                              const loop::RunFlags& run, const std::string& command) {
+  auto data = fetch_emulator(c, dem.emulator);
+  if (!data.ok()) return std::cerr << "demctl: --emulator: " << data.error().to_string() << "\n", kExitFailed;
+  auto em = loop::Emulator::fit(*data);
+  if (!em.ok()) return std::cerr << "demctl: --emulator: " << em.error().to_string() << "\n", kExitFailed;
+  loop::EmulatorLoopOptions o;
+  o.bootstrap = dem.bootstrap;
+  o.power_datasets = dem.power_datasets;
+  // The loop's candidate names, or the emulator's inputs.
+  const std::map<std::string, std::string> alias = {{"rolling_resistance", "rolling_friction"},
+                                                    {"wall_adhesion", "wall_adhesion_force"},
+                                                    {"moisture_friction", "friction_pp"},
+                                                    {"size_distribution", "size_spread"}};
+  std::stringstream names(run.candidates);
+  for (std::string item; std::getline(names, item, ',');) {
+    if (item.empty()) continue;
+    auto it = alias.find(item);
+    o.candidates.push_back(it == alias.end() ? item : it->second);
+  }
+  std::cerr << "demctl: loop on dataset " << d.id() << " \"" << ds.name << "\" (" << ds.rows.size()
+            << " measurements) on emulator " << dem.emulator << " (" << data->preset << " preset, "
+            << data->runs.size() << " DEM runs; no new runs), bootstrap " << o.bootstrap << ", power datasets "
+            << o.power_datasets << "\n";
+  auto rep = loop::run_emulator_loop(ds, *em, o);
+  if (!rep.ok()) return std::cerr << "demctl: loop failed: " << rep.error().to_string() << "\n", kExitFailed;
+  if (!run.quiet) std::cout << rep->text();
+  nlohmann::json j = rep->to_json();
+  j["command"] = command;
+  j["code_version"] = DEM_CODE_VERSION;
+  j["dataset_id"] = d.id();
+  j["dataset_sha256"] = d.sha256();
+  j["emulator_physics_version"] = data->physics_version;
+  if (!run.json.empty() && !(std::ofstream(run.json) << j.dump(2) << "\n"))
+    return std::cerr << "demctl: cannot write " << run.json << "\n", kExitFailed;
+  if (!run.text.empty() && !(std::ofstream(run.text) << rep->text()))
+    return std::cerr << "demctl: cannot write " << run.text << "\n", kExitFailed;
+  return kExitOk;
+}
+
+}  // namespace
+
 int run_loop_command(Connection& c, const std::string& which, const DemLoopFlags& dem, const loop::RunFlags& run,
                      const std::string& command) {
   v1::Dataset d;
   int rc = 0;
   if (!fetch_dataset(c, which, d, rc)) return rc;
   const loop::Dataset ds = to_loop_dataset(d);
+  if (!dem.emulator.empty()) return run_emulator_loop_command(c, d, ds, dem, run, command);
   auto opt = loop::loop_options_from_flags(run);
   if (!opt.ok()) return std::cerr << "demctl: " << opt.error().to_string() << "\n", kExitUsage;
   if (!split_sets(dem.sets, opt->fixed_params, opt->fixed_options)) return kExitUsage;
-  std::unique_ptr<loop::Simulator> sim;
-  if (!dem.emulator.empty()) {
-    auto data = fetch_emulator(c, dem.emulator);
-    if (!data.ok()) return std::cerr << "demctl: --emulator: " << data.error().to_string() << "\n", kExitFailed;
-    auto em = loop::Emulator::fit(*data);
-    if (!em.ok()) return std::cerr << "demctl: --emulator: " << em.error().to_string() << "\n", kExitFailed;
-    // The adhesion the loop explores stays inside the emulator's design.
-    for (const auto& in : data->inputs)
-      if (in.param == "adhesion_force") {
-        opt->adhesion_min_n = std::max(opt->adhesion_min_n, in.lo);
-        opt->adhesion_max_n = std::min(opt->adhesion_max_n, in.hi);
-      }
-    sim = std::make_unique<loop::EmulatorSimulator>(std::move(*em));
-    std::cerr << "demctl: loop on dataset " << d.id() << " \"" << ds.name << "\" (" << ds.rows.size()
-              << " measurements) with emulator " << dem.emulator << " (" << data->preset
-              << " preset; no DEM runs: a reduced model, its error table in the report)\n";
-  } else {
-    sim = make_simulator(c, dem, "loop " + ds.name);
-    std::cerr << "demctl: loop on dataset " << d.id() << " \"" << ds.name << "\" (" << ds.rows.size()
-              << " measurements), DEM preset " << dem.preset << ", at most " << opt->max_simulations
-              << " simulations\n";
-  }
+  auto sim = make_simulator(c, dem, "loop " + ds.name);
+  std::cerr << "demctl: loop on dataset " << d.id() << " \"" << ds.name << "\" (" << ds.rows.size()
+            << " measurements), DEM preset " << dem.preset << ", at most " << opt->max_simulations
+            << " simulations\n";
   auto rep = loop::run_loop(ds, *sim, *opt);
   if (!rep.ok()) return std::cerr << "demctl: loop failed: " << rep.error().to_string() << "\n", kExitFailed;
   rep->reproduction["dataset_id"] = d.id();

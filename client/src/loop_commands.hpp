@@ -44,7 +44,9 @@ struct DemLoopFlags {
   std::string owner;
   std::vector<std::string> sets;  // key=value: fixed Params of every run
   int priority = 0;
-  std::string emulator;  // loop: answer from this stored emulator instead of running the DEM
+  std::string emulator;  // loop: fit and decide on this stored emulator instead of the DEM
+  int bootstrap = 199;       // with emulator: null datasets of the LR test
+  int power_datasets = 100;  // with emulator: datasets per power / false-positive estimate
 };
 
 // `demctl loop DATASET`: fetches the dataset, runs the loop with the DEM through demd.

@@ -434,7 +434,14 @@ int main(int argc, char** argv) {
   loop_cmd->add_option("dataset", loop_dataset, "name or id of a stored dataset")->required();
   add_dem_flags(loop_cmd);
   loop_cmd->add_option("--emulator", dem_flags.emulator,
-                       "answer from this stored emulator (demctl emulator list) instead of running the DEM");
+                       "fit and decide on this stored emulator (demctl emulator list) instead of running the DEM");
+  loop_cmd->add_option("--bootstrap", dem_flags.bootstrap, "with --emulator: null datasets of the likelihood-ratio test")
+      ->check(CLI::Range(19, 100000))
+      ->capture_default_str();
+  loop_cmd->add_option("--power-datasets", dem_flags.power_datasets,
+                       "with --emulator: simulated datasets per power and false-positive estimate")
+      ->check(CLI::Range(0, 100000))
+      ->capture_default_str();
   dem::loop::add_run_flags(*loop_cmd, run_flags);
   auto* synth_cmd = app.add_subcommand(
       "synth", "make a 'measured' dataset from the DEM with hidden model terms (the truth goes to its own file)");

@@ -179,6 +179,21 @@ TEST_F(DemctlTest, EmulatorBuildsResumesExportsAndImports) {
   EXPECT_EQ(demctl("emulator import " + file).code, 0);
   EXPECT_NE(demctl("emulator list --format csv").out.find("tiny,"), std::string::npos);
 
+  // The loop decides on it: no DEM runs, a report with a verdict.
+  const std::string csv = dir_->file("emu-data.csv");
+  std::ofstream(csv) << "moisture_pct,observable,value,uncertainty\n8,repose_angle_deg,41,1\n8,porosity,0.452,0.01\n"
+                        "12,repose_angle_deg,50,1\n12,porosity,0.4535,0.01\n";
+  ASSERT_EQ(demctl("import " + csv + " --name emu-data").code, 0);
+  const std::string report = dir_->file("emu-loop.json");
+  const auto looped = demctl("loop emu-data --emulator tiny --bootstrap 19 --power-datasets 5 --json " + report);
+  ASSERT_EQ(looped.code, 0) << looped.err;
+  EXPECT_NE(looped.out.find("Verdict:"), std::string::npos) << looped.out;
+  EXPECT_NE(looped.out.find("rolling_friction"), std::string::npos) << looped.out;
+  std::ifstream rin(report);
+  const auto rj = nlohmann::json::parse(rin);
+  EXPECT_EQ(rj["emulator"], "tiny");
+  EXPECT_TRUE(rj.contains("verdict"));
+
   const auto bad_input = demctl("emulator build x --inputs adhesion_force,stickiness");
   EXPECT_EQ(bad_input.code, 2);
   EXPECT_NE(bad_input.err.find("stickiness"), std::string::npos);

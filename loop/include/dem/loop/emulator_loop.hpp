@@ -1,0 +1,93 @@
+#pragma once
+// The loop on an emulator (emulator.hpp): a base model (the seed's: one adhesion per
+// moisture level, every other input at its base value) and one candidate term at a time
+// (a constant the moisture levels share), fitted by maximum likelihood with the variance
+// each prediction really has, u^2 + the emulator's latent variance; scored by
+//   - a parametric-bootstrap likelihood-ratio test: null datasets drawn from the fitted
+//     base model, every model refitted to each, the largest LR over the candidates as the
+//     statistic (Westfall & Young's max-T: the family-wise error over candidates is the
+//     level; a term at the boundary of its range, mu_r >= 0, needs no chi-square theory);
+//   - the term's profile-likelihood interval (2 delta log L <= 3.84), which must exclude
+//     its off value;
+//   - cross-experiment prediction: adhesion fitted to one family of observables (the
+//     heap) predicts the other (the feeders), and back;
+// and, for this dataset's design, the decision's false-positive rate and each term's
+// power, measured on datasets simulated from the fitted models.
+#include "dem/loop/dataset.hpp"
+#include "dem/loop/emulator.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace dem::loop {
+
+struct EmulatorLoopOptions {
+  int bootstrap = 199;        // null datasets of the LR test (smallest p: 1 / (B + 1))
+  int power_datasets = 100;   // per scenario, for the false-positive rate and each power
+  double significance = 0.05; // family-wise over the candidates
+  std::uint64_t seed = 1;
+  // Candidate terms by emulator input; empty: every input but adhesion_force and rps.
+  std::vector<std::string> candidates;
+};
+
+// One row as the model sees it.
+struct RowPrediction {
+  int row = 0;
+  double moisture_pct = 0;
+  std::string observable;
+  double measured = 0, uncertainty = 0, predicted = kNan, predicted_sd = kNan, z = kNan;
+};
+
+struct EmulatorFit {
+  std::string label;                // "base", "base + rolling_friction"
+  std::string term;                 // "" for the base model
+  double term_value = kNan;         // the fitted constant (wall_adhesion_force: log10 ratio to the particles')
+  std::vector<double> levels, log10_adhesion;
+  double nll = kNan;                // negative log likelihood (the constant left out)
+  int n = 0, k = 0;
+  double z_rms = kNan;              // fitted rows, residual / sqrt(u^2 + emulator variance)
+  std::vector<RowPrediction> rows;
+};
+
+struct TermScore {
+  std::string term;
+  double off = 0, value = kNan, lo = kNan, hi = kNan;  // profile interval (95 %)
+  bool off_excluded = false;
+  double lr = kNan;        // 2 (nll_base - nll_term)
+  double p_value = kNan;   // bootstrap, of this term's LR alone
+  double power = kNan;     // share of datasets simulated with the term at `power_size` where it is added
+  double power_size = kNan;
+  bool added = false;
+  std::string note;
+};
+
+struct CrossPrediction {
+  std::string fitted_on, predicted;  // "repose", "feeders"
+  int n = 0;
+  double z_rms_base = kNan, z_rms_final = kNan;
+};
+
+struct EmulatorLoopReport {
+  std::string dataset, emulator;
+  std::vector<std::string> preflight;      // what this dataset can and cannot support
+  std::vector<std::string> not_predicted;  // rows left out, as sentences
+  EmulatorFit base, final_model;
+  std::vector<TermScore> terms;
+  double max_lr = kNan, p_family = kNan;  // the max-LR statistic and its bootstrap p
+  double critical_lr = kNan;              // the bootstrap (1 - significance) quantile
+  double false_positive_rate = kNan;      // measured on power_datasets null datasets
+  std::vector<CrossPrediction> cross;
+  std::string verdict;                    // "term_added", "base_sufficient", "unexplained"
+  std::string conclusion;
+  double wall_s = 0;
+  nlohmann::json to_json() const;
+  std::string text() const;  // the report a person reads
+};
+
+Result<EmulatorLoopReport> run_emulator_loop(const Dataset& dataset, const Emulator& emulator,
+                                             const EmulatorLoopOptions& options = {});
+
+}  // namespace dem::loop

@@ -1,0 +1,557 @@
+#include "dem/loop/emulator_loop.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <random>
+#include <sstream>
+
+#include "dem/loop/significance.hpp"
+
+namespace dem::loop {
+namespace {
+
+constexpr double kProfile95 = 3.84;  // chi-square(1) 95 % point: the profile interval
+constexpr int kCoarse = 9;           // grid points before the golden-section refinement
+constexpr int kGolden = 14;
+
+// Base values of the inputs the base model does not fit (the seed's model).
+double base_value(const std::string& param) {
+  if (param == "friction_pp") return 0.36;
+  if (param == "rps") return 0.8;
+  return 0.0;  // rolling_friction, size_spread; wall_adhesion_force: a log10 ratio of 0
+}
+
+// A term's size for the power calculation: what a lab would call a clear effect.
+double power_size(const EmulatorInput& in) {
+  if (in.param == "rolling_friction") return 0.2;
+  if (in.param == "wall_adhesion_force") return std::log10(3.0);
+  if (in.param == "friction_pp") return 0.55;
+  if (in.param == "size_spread") return 0.1;
+  return base_value(in.param) + 0.5 * (in.hi - base_value(in.param));
+}
+
+struct Row {
+  int index = 0, level = 0;
+  bool repose_family = true;
+  const ObservableEmulator* oe = nullptr;
+  double rps = 0.8, y = 0, u = 0;
+};
+
+struct Term {
+  std::string param;  // "" = base
+  double off = 0, lo = 0, hi = 0;
+};
+
+struct Fit {
+  double nll = std::numeric_limits<double>::infinity();
+  double phi = 0;
+  std::vector<double> log_f;
+};
+
+// Minimises f over [a, b]: a coarse grid, then golden section around its best point.
+template <class F>
+std::pair<double, double> minimise(F&& f, double a, double b) {
+  double best_x = a, best = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < kCoarse; ++i) {
+    const double x = a + (b - a) * i / (kCoarse - 1);
+    const double v = f(x);
+    if (v < best) best = v, best_x = x;
+  }
+  const double step = (b - a) / (kCoarse - 1);
+  double lo = std::max(a, best_x - step), hi = std::min(b, best_x + step);
+  const double g = 0.5 * (std::sqrt(5.0) - 1);
+  double x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo), f1 = f(x1), f2 = f(x2);
+  for (int i = 0; i < kGolden; ++i) {
+    if (f1 < f2) {
+      hi = x2, x2 = x1, f2 = f1, x1 = hi - g * (hi - lo), f1 = f(x1);
+    } else {
+      lo = x1, x1 = x2, f1 = f2, x2 = lo + g * (hi - lo), f2 = f(x2);
+    }
+  }
+  if (f1 < best) best = f1, best_x = x1;
+  if (f2 < best) best = f2, best_x = x2;
+  return {best_x, best};
+}
+
+class Problem {
+ public:
+  Problem(const EmulatorData& data, std::vector<Row> rows, int levels, double a_lo, double a_hi)
+      : data_(data), rows_(std::move(rows)), levels_(levels), a_lo_(a_lo), a_hi_(a_hi) {
+    by_level_.resize(static_cast<size_t>(levels));
+    for (size_t i = 0; i < rows_.size(); ++i) by_level_[static_cast<size_t>(rows_[i].level)].push_back(i);
+  }
+
+  const std::vector<Row>& rows() const { return rows_; }
+
+  ObservableEmulator::Prediction predict(const Row& r, double log_f, const Term& t, double phi) const {
+    ParamMap at;
+    const double f = std::pow(10.0, log_f);
+    for (const auto& in : r.oe->inputs) {
+      if (in.param == "adhesion_force") at[in.param] = f;
+      else if (in.param == "rps") at[in.param] = r.rps;
+      else if (in.param == "wall_adhesion_force") {
+        const double ratio = t.param == in.param ? phi : 0.0;
+        at[in.param] = std::clamp(f * std::pow(10.0, ratio), in.lo, in.hi);
+      } else if (in.param == t.param) at[in.param] = phi;
+      else if (auto it = data_.fixed_params.find(in.param); it != data_.fixed_params.end()) at[in.param] = it->second;
+      else at[in.param] = base_value(in.param);
+    }
+    return r.oe->predict(at);
+  }
+
+  // Negative log likelihood of one level's rows (in `mask`) at log10 adhesion log_f.
+  double level_nll(int level, double log_f, const Term& t, double phi, const std::vector<double>& y,
+                   const std::vector<char>* mask) const {
+    double s = 0;
+    for (size_t i : by_level_[static_cast<size_t>(level)]) {
+      if (mask && !(*mask)[i]) continue;
+      const auto p = predict(rows_[i], log_f, t, phi);
+      const double var = rows_[i].u * rows_[i].u + p.latent_var;
+      const double d = y[i] - p.mean;
+      s += 0.5 * (d * d / var + std::log(var));
+    }
+    return s;
+  }
+
+  bool level_used(int level, const std::vector<char>* mask) const {
+    for (size_t i : by_level_[static_cast<size_t>(level)])
+      if (!mask || (*mask)[i]) return true;
+    return false;
+  }
+
+  // Best adhesions for a fixed term value.
+  Fit fit_at(const Term& t, double phi, const std::vector<double>& y, const std::vector<char>* mask = nullptr) const {
+    Fit f;
+    f.phi = phi;
+    f.nll = 0;
+    f.log_f.assign(static_cast<size_t>(levels_), kNan);
+    for (int l = 0; l < levels_; ++l) {
+      if (!level_used(l, mask)) continue;
+      auto [x, v] = minimise([&](double lf) { return level_nll(l, lf, t, phi, y, mask); }, a_lo_, a_hi_);
+      f.log_f[static_cast<size_t>(l)] = x;
+      f.nll += v;
+    }
+    return f;
+  }
+
+  Fit fit(const Term& t, const std::vector<double>& y, const std::vector<char>* mask = nullptr) const {
+    if (t.param.empty()) return fit_at(t, 0.0, y, mask);
+    Fit best;
+    auto [x, v] = minimise(
+        [&](double phi) {
+          Fit f = fit_at(t, phi, y, mask);
+          if (f.nll < best.nll) best = f;
+          return f.nll;
+        },
+        t.lo, t.hi);
+    (void)x;
+    (void)v;
+    return best;
+  }
+
+  std::vector<double> means(const Term& t, const Fit& f) const {
+    std::vector<double> m(rows_.size());
+    for (size_t i = 0; i < rows_.size(); ++i)
+      m[i] = predict(rows_[i], f.log_f[static_cast<size_t>(rows_[i].level)], t, f.phi).mean;
+    return m;
+  }
+  std::vector<double> sds(const Term& t, const Fit& f) const {
+    std::vector<double> s(rows_.size());
+    for (size_t i = 0; i < rows_.size(); ++i) {
+      const auto p = predict(rows_[i], f.log_f[static_cast<size_t>(rows_[i].level)], t, f.phi);
+      s[i] = std::sqrt(rows_[i].u * rows_[i].u + p.latent_var);
+    }
+    return s;
+  }
+
+ private:
+  const EmulatorData& data_;
+  std::vector<Row> rows_;
+  std::vector<std::vector<size_t>> by_level_;
+  int levels_;
+  double a_lo_, a_hi_;
+};
+
+std::string fmt(double v, int digits = 4) {
+  if (!std::isfinite(v)) return "-";
+  std::ostringstream s;
+  s.precision(digits);
+  s << v;
+  return s.str();
+}
+
+}  // namespace
+
+Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& em, const EmulatorLoopOptions& o) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (o.bootstrap < 19 || o.bootstrap > 100000) return invalid_argument("bootstrap", "must be 19..100000");
+  if (o.power_datasets < 0 || o.power_datasets > 100000) return invalid_argument("power_datasets", "must be 0..100000");
+  if (!(o.significance > 0 && o.significance < 0.5)) return invalid_argument("significance", "must lie in (0, 0.5)");
+  const auto& data = em.data();
+  EmulatorLoopReport rep;
+  rep.dataset = ds.name;
+  rep.emulator = data.name;
+
+  const EmulatorInput* adhesion = nullptr;
+  for (const auto& in : data.inputs)
+    if (in.param == "adhesion_force") adhesion = &in;
+  if (!adhesion) return invalid_argument("emulator", "the emulator has no adhesion_force input");
+
+  // Rows the emulator predicts.
+  const auto levels = ds.moisture_levels();
+  std::vector<Row> rows;
+  std::vector<RowPrediction> row_info;
+  for (size_t i = 0; i < ds.rows.size(); ++i) {
+    const auto& m = ds.rows[i];
+    Experiment e = Experiment::kNone;
+    std::string name = m.observable;
+    if (m.observable == "repose_angle_deg" || m.observable == "porosity" || m.observable == "bulk_density_kg_m3")
+      e = Experiment::kRepose;
+    else if (m.observable == "alpha_short") e = Experiment::kShortFeeder;
+    else if (m.observable == "alpha_long") e = Experiment::kLongFeeder;
+    else if (m.observable == "feed_rate_g_s") e = m.feeder == "long" ? Experiment::kLongFeeder : Experiment::kShortFeeder;
+    const ObservableEmulator* oe = e == Experiment::kNone ? nullptr : em.find(e, name);
+    if (!oe) {
+      rep.not_predicted.push_back("row " + std::to_string(m.row) + ": " + m.observable + " at " + fmt(m.moisture_pct) +
+                                  " % (" + (e == Experiment::kNone ? "no experiment of the model measures it"
+                                                                   : "the emulator has no " + name + " for " +
+                                                                         std::string(experiment_name(e))) + ")");
+      continue;
+    }
+    Row r;
+    r.index = static_cast<int>(i);
+    r.level = static_cast<int>(std::lower_bound(levels.begin(), levels.end(), m.moisture_pct) - levels.begin());
+    r.repose_family = e == Experiment::kRepose;
+    r.oe = oe;
+    r.rps = std::isfinite(m.rps) ? m.rps : 0.8;
+    r.y = m.value;
+    r.u = m.uncertainty > 0 ? m.uncertainty : std::max(1e-9, 0.05 * std::abs(m.value));
+    rows.push_back(r);
+    RowPrediction rp;
+    rp.row = m.row;
+    rp.moisture_pct = m.moisture_pct;
+    rp.observable = m.observable;
+    rp.measured = m.value;
+    rp.uncertainty = r.u;
+    row_info.push_back(rp);
+  }
+  if (rows.empty()) return invalid_argument("dataset", "the emulator predicts none of the dataset's rows");
+
+  // Candidates.
+  std::vector<Term> terms;
+  std::vector<const EmulatorInput*> term_inputs;
+  for (const auto& in : data.inputs) {
+    if (in.param == "adhesion_force" || in.param == "rps") continue;
+    if (!o.candidates.empty() && std::find(o.candidates.begin(), o.candidates.end(), in.param) == o.candidates.end())
+      continue;
+    Term t;
+    t.param = in.param;
+    t.off = base_value(in.param);
+    if (in.param == "wall_adhesion_force") {
+      t.lo = -2, t.hi = 2;  // log10 of wall / particle adhesion
+    } else {
+      t.lo = in.lo, t.hi = in.hi;
+    }
+    terms.push_back(t);
+    term_inputs.push_back(&in);
+  }
+  for (const auto& c : o.candidates)
+    if (std::none_of(terms.begin(), terms.end(), [&](const Term& t) { return t.param == c; }))
+      return invalid_argument("candidates", "the emulator has no input \"" + c + "\" to try as a term");
+
+  int used_levels = 0;
+  {
+    std::vector<char> seen(levels.size(), 0);
+    for (const auto& r : rows) seen[static_cast<size_t>(r.level)] = 1;
+    for (char s : seen) used_levels += s;
+  }
+  const int n = static_cast<int>(rows.size());
+  rep.preflight.push_back(std::to_string(n) + " predicted rows over " + std::to_string(used_levels) +
+                          " moisture levels: the base model fits " + std::to_string(used_levels) +
+                          " adhesions, a term one more");
+  if (n <= used_levels + 1) {
+    rep.preflight.push_back("no term can be tested: a term needs more rows than the base model's parameters + 1 (" +
+                            std::to_string(used_levels + 1) + ")");
+    terms.clear();
+  }
+  rep.preflight.push_back("smallest attainable p of the bootstrap test: 1/(B+1) = " + fmt(1.0 / (o.bootstrap + 1)) +
+                          (1.0 / (o.bootstrap + 1) >= o.significance ? " >= the significance level: raise --bootstrap"
+                                                                      : " (below the level " + fmt(o.significance) + ")"));
+
+  Problem prob(data, rows, static_cast<int>(levels.size()), std::log10(adhesion->lo), std::log10(adhesion->hi));
+  std::vector<double> y(rows.size());
+  for (size_t i = 0; i < rows.size(); ++i) y[i] = rows[i].y;
+
+  auto describe = [&](const Term& t, const Fit& f, const std::string& label) {
+    EmulatorFit out;
+    out.label = label;
+    out.term = t.param;
+    out.term_value = t.param.empty() ? kNan : f.phi;
+    out.levels = levels;
+    out.log10_adhesion = f.log_f;
+    out.nll = f.nll;
+    out.n = n;
+    out.k = used_levels + (t.param.empty() ? 0 : 1);
+    const auto mu = prob.means(t, f), sd = prob.sds(t, f);
+    double z2 = 0;
+    for (size_t i = 0; i < rows.size(); ++i) {
+      RowPrediction rp = row_info[i];
+      rp.predicted = mu[i];
+      rp.predicted_sd = std::sqrt(std::max(0.0, sd[i] * sd[i] - rows[i].u * rows[i].u));
+      rp.z = (y[i] - mu[i]) / sd[i];
+      z2 += rp.z * rp.z;
+      out.rows.push_back(rp);
+    }
+    out.z_rms = std::sqrt(z2 / n);
+    return out;
+  };
+
+  const Term base_term;
+  const Fit base = prob.fit(base_term, y);
+  rep.base = describe(base_term, base, "base");
+  std::vector<Fit> fits;
+  for (size_t c = 0; c < terms.size(); ++c) {
+    fits.push_back(prob.fit(terms[c], y));
+    TermScore s;
+    s.term = terms[c].param;
+    s.off = terms[c].off;
+    s.value = fits[c].phi;
+    s.lr = std::max(0.0, 2 * (base.nll - fits[c].nll));
+    // Profile interval on a grid, linearly interpolated at the 3.84 crossing.
+    constexpr int kProfile = 25;
+    std::vector<double> xs, prof;
+    for (int k = 0; k < kProfile; ++k) {
+      const double x = terms[c].lo + (terms[c].hi - terms[c].lo) * k / (kProfile - 1);
+      xs.push_back(x);
+      prof.push_back(2 * (prob.fit_at(terms[c], x, y).nll - fits[c].nll));
+    }
+    s.lo = terms[c].lo, s.hi = terms[c].hi;
+    for (int k = 0; k + 1 < kProfile; ++k) {
+      if (xs[k + 1] <= s.value && prof[k] > kProfile95 && prof[k + 1] <= kProfile95)
+        s.lo = xs[k] + (xs[k + 1] - xs[k]) * (prof[k] - kProfile95) / (prof[k] - prof[k + 1]);
+      if (xs[k] >= s.value && prof[k] <= kProfile95 && prof[k + 1] > kProfile95)
+        s.hi = xs[k] + (xs[k + 1] - xs[k]) * (kProfile95 - prof[k]) / (prof[k + 1] - prof[k]);
+    }
+    s.off_excluded = 2 * (prob.fit_at(terms[c], terms[c].off, y).nll - fits[c].nll) > kProfile95;
+    s.power_size = power_size(*term_inputs[c]);
+    rep.terms.push_back(s);
+  }
+
+  // The null distribution: datasets from the fitted base model, every model refitted.
+  const auto mu0 = prob.means(base_term, base), sd0 = prob.sds(base_term, base);
+  auto max_lr_of = [&](const std::vector<double>& yy, int* argmax, std::vector<double>* each) {
+    const double nll0 = prob.fit(base_term, yy).nll;
+    double best = -1;
+    for (size_t c = 0; c < terms.size(); ++c) {
+      const double lr = std::max(0.0, 2 * (nll0 - prob.fit(terms[c], yy).nll));
+      if (each) (*each)[c] = lr;
+      if (lr > best) {
+        best = lr;
+        if (argmax) *argmax = static_cast<int>(c);
+      }
+    }
+    return std::max(best, 0.0);
+  };
+  auto draw = [&](const std::vector<double>& mu, const std::vector<double>& sd, std::uint64_t stream) {
+    std::mt19937_64 rng(stream);
+    std::normal_distribution<double> z;
+    std::vector<double> yy(mu.size());
+    for (size_t i = 0; i < mu.size(); ++i) yy[i] = mu[i] + sd[i] * z(rng);
+    return yy;
+  };
+  if (!terms.empty()) {
+    std::vector<double> null_max(static_cast<size_t>(o.bootstrap));
+    std::vector<std::vector<double>> null_each(static_cast<size_t>(o.bootstrap), std::vector<double>(terms.size()));
+#pragma omp parallel for schedule(dynamic)
+    for (int b = 0; b < o.bootstrap; ++b) {
+      const auto yy = draw(mu0, sd0, o.seed * 1000003ULL + static_cast<std::uint64_t>(b));
+      null_max[static_cast<size_t>(b)] = max_lr_of(yy, nullptr, &null_each[static_cast<size_t>(b)]);
+    }
+    int best = 0;
+    for (size_t c = 0; c < terms.size(); ++c) {
+      int above = 0;
+      for (int b = 0; b < o.bootstrap; ++b) above += null_each[static_cast<size_t>(b)][c] >= rep.terms[c].lr;
+      rep.terms[c].p_value = (1.0 + above) / (o.bootstrap + 1.0);
+      if (rep.terms[c].lr > rep.terms[static_cast<size_t>(best)].lr) best = static_cast<int>(c);
+    }
+    rep.max_lr = rep.terms[static_cast<size_t>(best)].lr;
+    int above = 0;
+    for (double v : null_max) above += v >= rep.max_lr;
+    rep.p_family = (1.0 + above) / (o.bootstrap + 1.0);
+    auto sorted = null_max;
+    std::sort(sorted.begin(), sorted.end());
+    rep.critical_lr = sorted[std::min(sorted.size() - 1, static_cast<size_t>(std::ceil((1 - o.significance) * o.bootstrap)))];
+
+    auto& chosen = rep.terms[static_cast<size_t>(best)];
+    if (rep.p_family < o.significance && chosen.off_excluded) {
+      chosen.added = true;
+    } else {
+      chosen.note = rep.p_family >= o.significance ? "the largest LR is not significant over the candidates"
+                                                   : "its interval does not exclude the off value";
+    }
+
+    // The decision's false-positive rate and each term's power on this design.
+    if (o.power_datasets > 0) {
+      int fp = 0;
+#pragma omp parallel for schedule(dynamic) reduction(+ : fp)
+      for (int k = 0; k < o.power_datasets; ++k) {
+        const auto yy = draw(mu0, sd0, (o.seed + 7919) * 1000003ULL + static_cast<std::uint64_t>(k));
+        fp += max_lr_of(yy, nullptr, nullptr) > rep.critical_lr;
+      }
+      rep.false_positive_rate = static_cast<double>(fp) / o.power_datasets;
+      for (size_t c = 0; c < terms.size(); ++c) {
+        Fit truth = base;
+        truth.phi = rep.terms[c].power_size;
+        const auto mu = prob.means(terms[c], truth), sd = prob.sds(terms[c], truth);
+        int hits = 0;
+#pragma omp parallel for schedule(dynamic) reduction(+ : hits)
+        for (int k = 0; k < o.power_datasets; ++k) {
+          const auto yy = draw(mu, sd, (o.seed + 104729 + c) * 1000003ULL + static_cast<std::uint64_t>(k));
+          int arg = -1;
+          const double m = max_lr_of(yy, &arg, nullptr);
+          hits += m > rep.critical_lr && arg == static_cast<int>(c);
+        }
+        rep.terms[c].power = static_cast<double>(hits) / o.power_datasets;
+      }
+    }
+    if (chosen.added) {
+      rep.final_model = describe(terms[static_cast<size_t>(best)], fits[static_cast<size_t>(best)],
+                                 "base + " + chosen.term);
+    }
+  }
+  if (rep.final_model.label.empty()) rep.final_model = rep.base;
+
+  // Cross-experiment prediction: adhesion from one family predicts the other.
+  const Term final_term = rep.final_model.term.empty() ? Term{} : terms[static_cast<size_t>(std::distance(
+      rep.terms.begin(), std::find_if(rep.terms.begin(), rep.terms.end(), [](const TermScore& s) { return s.added; })))];
+  for (bool fit_repose : {true, false}) {
+    std::vector<char> mask(rows.size()), other(rows.size());
+    int n_other = 0;
+    for (size_t i = 0; i < rows.size(); ++i) {
+      mask[i] = rows[i].repose_family == fit_repose;
+      other[i] = !mask[i];
+    }
+    CrossPrediction cp;
+    cp.fitted_on = fit_repose ? "repose" : "feeders";
+    cp.predicted = fit_repose ? "feeders" : "repose";
+    auto score = [&](const Term& t, double phi) {
+      Fit f = prob.fit_at(t, phi, y, &mask);
+      double z2 = 0;
+      int m = 0;
+      for (size_t i = 0; i < rows.size(); ++i) {
+        if (!other[i] || !std::isfinite(f.log_f[static_cast<size_t>(rows[i].level)])) continue;
+        const auto p = prob.predict(rows[i], f.log_f[static_cast<size_t>(rows[i].level)], t, phi);
+        const double z = (y[i] - p.mean) / std::sqrt(rows[i].u * rows[i].u + p.latent_var);
+        z2 += z * z;
+        ++m;
+      }
+      n_other = m;
+      return m > 0 ? std::sqrt(z2 / m) : kNan;
+    };
+    cp.z_rms_base = score(Term{}, 0.0);
+    cp.z_rms_final = final_term.param.empty() ? cp.z_rms_base : score(final_term, rep.final_model.term_value);
+    cp.n = n_other;
+    if (cp.n > 0) rep.cross.push_back(cp);
+  }
+
+  // Verdict: a term added; else the base model suffices when its residual is consistent
+  // with the stated uncertainties (chi-square, p >= 0.01), or the residual is unexplained.
+  const bool added = std::any_of(rep.terms.begin(), rep.terms.end(), [](const TermScore& s) { return s.added; });
+  const int dof = n - used_levels;
+  const double chi2 = rep.base.z_rms * rep.base.z_rms * n;
+  const double p_fit = dof > 0 ? chi_square_sf(chi2, dof) : 1.0;
+  std::ostringstream c;
+  if (added) {
+    const auto& s = *std::find_if(rep.terms.begin(), rep.terms.end(), [](const TermScore& t) { return t.added; });
+    rep.verdict = "term_added";
+    c << "Added " << s.term << " = " << fmt(s.value) << " (95 % profile interval " << fmt(s.lo) << " .. " << fmt(s.hi)
+      << ", off value " << fmt(s.off) << " excluded): LR " << fmt(s.lr) << ", bootstrap p over the " << terms.size()
+      << " candidates " << fmt(rep.p_family) << ". Fitted z-RMS " << fmt(rep.base.z_rms) << " -> "
+      << fmt(rep.final_model.z_rms) << ".";
+  } else if (p_fit >= 0.01) {
+    rep.verdict = "base_sufficient";
+    c << "The base model suffices: its residual is consistent with the uncertainties (chi2 " << fmt(chi2) << " on "
+      << dof << " dof, p " << fmt(p_fit, 2) << ") and no candidate improves it significantly.";
+  } else {
+    rep.verdict = "unexplained";
+    c << "Unexplained: the base model's residual is too large for the uncertainties (chi2 " << fmt(chi2) << " on "
+      << dof << " dof, p " << fmt(p_fit, 2) << ") and no candidate term explains it"
+      << (terms.empty() ? " (none could be tested)." : " significantly.");
+  }
+  rep.conclusion = c.str();
+  rep.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return rep;
+}
+
+nlohmann::json EmulatorLoopReport::to_json() const {
+  using nlohmann::json;
+  auto fit_json = [](const EmulatorFit& f) {
+    json rows = json::array();
+    for (const auto& r : f.rows)
+      rows.push_back({{"row", r.row}, {"moisture_pct", r.moisture_pct}, {"observable", r.observable},
+                      {"measured", r.measured}, {"uncertainty", r.uncertainty}, {"predicted", r.predicted},
+                      {"predicted_sd", r.predicted_sd}, {"z", r.z}});
+    json adh = json::array();
+    for (size_t i = 0; i < f.levels.size(); ++i)
+      adh.push_back({{"moisture_pct", f.levels[i]},
+                     {"adhesion_force_n", std::isfinite(f.log10_adhesion[i]) ? json(std::pow(10.0, f.log10_adhesion[i]))
+                                                                              : json(nullptr)}});
+    return json{{"label", f.label}, {"term", f.term},
+                {"term_value", std::isfinite(f.term_value) ? json(f.term_value) : json(nullptr)},
+                {"adhesion", adh}, {"nll", f.nll}, {"n", f.n}, {"k", f.k}, {"z_rms", f.z_rms}, {"rows", rows}};
+  };
+  auto num = [](double v) { return std::isfinite(v) ? json(v) : json(nullptr); };
+  json terms_j = json::array();
+  for (const auto& t : terms)
+    terms_j.push_back({{"term", t.term}, {"off", t.off}, {"value", num(t.value)}, {"lo", num(t.lo)}, {"hi", num(t.hi)},
+                       {"off_excluded", t.off_excluded}, {"lr", num(t.lr)}, {"p_value", num(t.p_value)},
+                       {"power", num(t.power)}, {"power_size", num(t.power_size)}, {"added", t.added},
+                       {"note", t.note}});
+  json cross_j = json::array();
+  for (const auto& c : cross)
+    cross_j.push_back({{"fitted_on", c.fitted_on}, {"predicted", c.predicted}, {"n", c.n},
+                       {"z_rms_base", num(c.z_rms_base)}, {"z_rms_final", num(c.z_rms_final)}});
+  return {{"dataset", dataset},     {"emulator", emulator},         {"preflight", preflight},
+          {"not_predicted", not_predicted}, {"base", fit_json(base)}, {"final_model", fit_json(final_model)},
+          {"terms", terms_j},       {"max_lr", num(max_lr)},        {"p_family", num(p_family)},
+          {"critical_lr", num(critical_lr)}, {"false_positive_rate", num(false_positive_rate)},
+          {"cross_prediction", cross_j}, {"verdict", verdict},       {"conclusion", conclusion},
+          {"wall_s", wall_s}};
+}
+
+std::string EmulatorLoopReport::text() const {
+  std::ostringstream s;
+  s << "Loop on emulator " << emulator << " (a reduced model of the DEM: see its error table), dataset " << dataset
+    << "\n\nPre-flight:\n";
+  for (const auto& p : preflight) s << "  " << p << "\n";
+  for (const auto& p : not_predicted) s << "  not predicted: " << p << "\n";
+  s << "\nBase model: fitted z-RMS " << fmt(base.z_rms) << " over " << base.n << " rows\n";
+  for (size_t i = 0; i < base.levels.size(); ++i)
+    if (std::isfinite(base.log10_adhesion[i]))
+      s << "  " << fmt(base.levels[i]) << " %: adhesion " << fmt(std::pow(10.0, base.log10_adhesion[i]), 3) << " N\n";
+  s << "\nCandidates (parametric bootstrap LR test, max over candidates; power at the size shown, on this design):\n";
+  s << "  term                 value      95% interval          off    LR      p      power@size\n";
+  for (const auto& t : terms) {
+    char buf[256];
+    std::snprintf(buf, sizeof buf, "  %-20s %-10s [%-8s, %-8s]  %-6s %-7s %-6s %s@%s%s\n", t.term.c_str(),
+                  fmt(t.value).c_str(), fmt(t.lo).c_str(), fmt(t.hi).c_str(), fmt(t.off).c_str(), fmt(t.lr).c_str(),
+                  fmt(t.p_value, 2).c_str(), fmt(t.power, 2).c_str(), fmt(t.power_size, 3).c_str(),
+                  t.added ? "  ADDED" : "");
+    s << buf;
+  }
+  if (std::isfinite(p_family))
+    s << "  family: max LR " << fmt(max_lr) << ", bootstrap p " << fmt(p_family, 3) << ", critical LR " << fmt(critical_lr)
+      << "; false-positive rate of this decision on null datasets " << fmt(false_positive_rate, 2) << "\n";
+  if (!cross.empty()) {
+    s << "\nCross-experiment prediction (adhesion fitted on one family, z-RMS of the other; base -> final):\n";
+    for (const auto& c : cross)
+      s << "  " << c.fitted_on << " -> " << c.predicted << ": " << fmt(c.z_rms_base) << " -> " << fmt(c.z_rms_final)
+        << " over " << c.n << " rows\n";
+  }
+  s << "\nVerdict: " << verdict << ". " << conclusion << "\n";
+  return s.str();
+}
+
+}  // namespace dem::loop

@@ -1,0 +1,160 @@
+// The loop on an emulator (emulator_loop.hpp) on a known world: an analytic "DEM" whose
+// heap angle rises with adhesion and rolling resistance, whose porosity rises with
+// adhesion only a little with rolling resistance, and whose feed rate falls with adhesion
+// and hardly moves with rolling resistance, emulated from a Halton design with
+// replicate noise. Datasets are drawn from it at five moisture levels with the lab's
+// uncertainties, with and without a hidden rolling resistance: the decision's measured
+// false-positive rate and power, over many datasets, are what these tests check.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <random>
+
+#include "dem/loop/emulator_loop.hpp"
+
+using namespace dem;
+using namespace dem::loop;
+
+namespace {
+
+double unit_adhesion(double f) { return (std::log10(f) + 8) / (std::log10(3e-5) + 8); }
+
+double world(const std::string& obs, double f, double mu_r, double rps) {
+  const double a = unit_adhesion(f), r = mu_r / 0.4;
+  if (obs == "repose_angle_deg") return 17 + 15 * a + 25 * r;
+  if (obs == "porosity") return 0.34 + 0.1 * a + 0.01 * r;
+  (void)rps;
+  return 15 - 8 * a - 0.5 * r;  // alpha_short, g/rev
+}
+
+const Emulator& emulator() {
+  static const Emulator em = [] {
+    EmulatorData d;
+    d.name = "world";
+    d.preset = "analytic";
+    d.physics_version = "w";
+    d.inputs = *emulator_inputs({"adhesion_force", "rolling_friction", "rps"});
+    d.experiments = {Experiment::kRepose, Experiment::kShortFeeder};
+    d.points = 30;
+    d.seeds = {1, 2, 3};
+    std::mt19937_64 rng(99);
+    std::normal_distribution<double> z;
+    for (auto e : d.experiments)
+      for (auto run : d.design_runs(e)) {
+        run.state = "succeeded";
+        run.physics_version = "w";
+        const double f = run.params["adhesion_force"], mu = run.params["rolling_friction"];
+        const double rps = run.params.count("rps") ? run.params["rps"] : 0.8;
+        if (e == Experiment::kRepose) {
+          run.observables["repose_angle_deg"] = world("repose_angle_deg", f, mu, rps) + 0.3 * z(rng);
+          run.observables["porosity"] = world("porosity", f, mu, rps) + 0.002 * z(rng);
+        } else {
+          run.observables["alpha_short"] = world("alpha_short", f, mu, rps) + 0.05 * z(rng);
+        }
+        d.runs.push_back(run);
+      }
+    auto fitted = Emulator::fit(d);
+    EXPECT_TRUE(fitted.ok());
+    return *fitted;
+  }();
+  return em;
+}
+
+// Five moisture levels, adhesion rising with moisture; angle, porosity, alpha at each.
+Dataset dataset(double hidden_mu_r, std::uint64_t seed) {
+  Dataset ds;
+  ds.name = "world-" + std::to_string(seed);
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> z;
+  const double u_angle = 1.5, u_por = 0.01, u_alpha = 0.3;
+  for (int l = 0; l < 5; ++l) {
+    const double moisture = 4 + 4 * l;
+    const double f = std::pow(10.0, -7.0 + 0.5 * l);
+    for (const auto& [obs, u] : {std::pair<const char*, double>{"repose_angle_deg", u_angle}, {"porosity", u_por},
+                                 {"alpha_short", u_alpha}}) {
+      Measurement m;
+      m.moisture_pct = moisture;
+      m.observable = obs;
+      m.value = world(obs, f, hidden_mu_r, 0.8) + u * z(rng);
+      m.uncertainty = u;
+      m.rps = 0.8;
+      m.row = static_cast<int>(ds.rows.size()) + 2;
+      ds.rows.push_back(m);
+    }
+  }
+  return ds;
+}
+
+TEST(EmulatorLoop, HiddenRollingResistanceIsNamedAndNothingHiddenAddsNothing) {
+  EmulatorLoopOptions o;
+  o.bootstrap = 49;
+  o.power_datasets = 0;
+  o.candidates = {"rolling_friction"};
+  const int trials = 50;
+  int named = 0, false_added = 0, base_ok = 0;
+  double mu_sum = 0;
+  for (int t = 0; t < trials; ++t) {
+    o.seed = 1 + static_cast<std::uint64_t>(t);
+    auto hidden = run_emulator_loop(dataset(0.2, 100 + t), emulator(), o);
+    ASSERT_TRUE(hidden.ok()) << hidden.error().to_string();
+    if (hidden->verdict == "term_added") {
+      ++named;
+      mu_sum += hidden->terms[0].value;
+    }
+    auto null = run_emulator_loop(dataset(0.0, 500 + t), emulator(), o);
+    ASSERT_TRUE(null.ok());
+    false_added += null->verdict == "term_added";
+    base_ok += null->verdict == "base_sufficient";
+  }
+  std::printf("hidden mu_r = 0.2 named in %d of %d datasets (mean mu_r %.3f); nothing hidden: a term added in %d, "
+              "base_sufficient in %d of %d\n",
+              named, trials, named ? mu_sum / named : 0.0, false_added, base_ok, trials);
+  EXPECT_GE(named, trials * 8 / 10) << "power";
+  ASSERT_GT(named, 0);
+  EXPECT_NEAR(mu_sum / named, 0.2, 0.05);  // within 25 %
+  EXPECT_LE(false_added, trials / 10) << "false positives";
+  EXPECT_GE(base_ok, trials * 7 / 10);
+}
+
+TEST(EmulatorLoop, ReportsItsOwnPowerFalsePositivesAndCrossPrediction) {
+  EmulatorLoopOptions o;
+  o.bootstrap = 49;
+  o.power_datasets = 40;
+  o.candidates = {"rolling_friction"};
+  auto rep = run_emulator_loop(dataset(0.2, 7), emulator(), o);
+  ASSERT_TRUE(rep.ok()) << rep.error().to_string();
+  ASSERT_EQ(rep->terms.size(), 1u);
+  const auto& t = rep->terms[0];
+  EXPECT_TRUE(t.added);
+  EXPECT_TRUE(t.off_excluded);
+  EXPECT_LT(t.lo, 0.2);
+  EXPECT_GT(t.hi, 0.2);
+  EXPECT_GT(t.power, 0.7);
+  EXPECT_LE(rep->false_positive_rate, 0.2);
+  EXPECT_LT(rep->final_model.z_rms, 0.5 * rep->base.z_rms);
+  ASSERT_EQ(rep->cross.size(), 2u);
+  // Adhesion fitted to the heap alone mispredicts the feeder without the term.
+  EXPECT_LT(rep->cross[0].z_rms_final, rep->cross[0].z_rms_base);
+  EXPECT_NE(rep->text().find("ADDED"), std::string::npos);
+  EXPECT_EQ(rep->to_json()["verdict"], "term_added");
+}
+
+TEST(EmulatorLoop, PreflightSaysWhenNoTermCanBeTested) {
+  Dataset ds = dataset(0.0, 1);
+  ds.rows.resize(3);  // one level, three rows: the base fits one adhesion
+  ds.rows.erase(ds.rows.begin() + 1, ds.rows.end());
+  EmulatorLoopOptions o;
+  o.bootstrap = 19;
+  o.power_datasets = 0;
+  auto rep = run_emulator_loop(ds, emulator(), o);
+  ASSERT_TRUE(rep.ok());
+  EXPECT_TRUE(rep->terms.empty());
+  bool said = false;
+  for (const auto& p : rep->preflight) said |= p.find("no term can be tested") != std::string::npos;
+  EXPECT_TRUE(said);
+  o.candidates = {"liquid_bridge_volume"};
+  EXPECT_FALSE(run_emulator_loop(dataset(0.0, 1), emulator(), o).ok());
+}
+
+}  // namespace
