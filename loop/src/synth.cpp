@@ -103,6 +103,7 @@ Result<SynthResult> synthesize(const SynthSpec& spec, Simulator& sim) {
       const auto& oc = (*res)[idx];
       if (!oc.count(w.obs)) return Error{Error::Code::kInternal, w.obs, "the simulator did not give it"};
       double v = oc.at(w.obs).mean;
+      const double simulated = v;
       for (const auto& d : spec.distortions) {
         if (d.observable != w.obs) continue;
         if (d.kind == "scale")
@@ -120,13 +121,19 @@ Result<SynthResult> synthesize(const SynthSpec& spec, Simulator& sim) {
       auto nz = default_noise(w.obs);
       if (auto it = spec.noise.find(w.obs); it != spec.noise.end()) nz = it->second;
       const double sd = std::max(nz.first, nz.second * std::abs(v)) * spec.noise_scale;
+      // The row's uncertainty is all the noise it carries: the measurement's and that of
+      // the mean over its own runs (scaled with a distortion), so a dataset made without
+      // hidden terms is consistent with its base model.
+      const double se_raw = oc.at(w.obs).std_error;
+      const double se = std::isfinite(se_raw) ? se_raw * (simulated != 0 ? std::abs(v / simulated) : 1.0) : 0.0;
+      const double u = std::sqrt(sd * sd + se * se);
       Measurement row;
       row.moisture_pct = m;
       row.observable = w.obs;
       row.value = v + sd * z(rng);
       const auto* info = find_observable(w.obs);
       row.value = std::clamp(row.value, info->min_value, info->max_value);
-      row.uncertainty = sd > 0 ? sd : 1e-9;
+      row.uncertainty = u > 0 ? u : 1e-9;
       if (w.obs == "feed_rate_g_s") {
         row.feeder = "short";
         row.rps = w.rps;

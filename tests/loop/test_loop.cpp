@@ -47,7 +47,15 @@ TEST(Loop, HiddenRollingResistanceIsNamedAndRecovered) {
   const auto& r = o.report;
   ASSERT_EQ(r.added_terms.size(), 1u) << report_text(r);
   EXPECT_EQ(r.added_terms[0].rfind("rolling_resistance", 0), 0u) << r.added_terms[0];
-  const double mu_r = param(r.final_model, "rolling_friction");
+  // Constant or linear in moisture (both fit a constant truth): its value, or its mean.
+  double mu_r = param(r.final_model, "rolling_friction");
+  if (!std::isfinite(mu_r)) {
+    double sum = 0;
+    int n = 0;
+    for (const auto& p : r.final_model.parameters)
+      if (p.name.rfind("rolling_friction@", 0) == 0) sum += p.value, ++n;
+    mu_r = n ? sum / n : kNan;
+  }
   EXPECT_NEAR(mu_r, 0.1, 0.025) << report_text(r);
   EXPECT_LE(r.final_model.held_out_errors.overall.z_rms, 0.5 * r.base.held_out_errors.overall.z_rms);
   EXPECT_EQ(r.verdict, "explained");

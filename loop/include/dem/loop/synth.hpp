@@ -41,8 +41,9 @@ struct SynthSpec {
   std::vector<double> rps = {0.4, 0.6, 0.82};  // speeds of the feed_rate_g_s rows (short feeder)
   double reference_rps = 0.8;                  // speed of the alpha runs
   std::vector<Distortion> distortions;
-  // Measurement noise (standard deviation, also written as the row's uncertainty):
-  // max(absolute, relative * |value|) per observable; defaults in synth.cpp.
+  // Measurement noise (standard deviation): max(absolute, relative * |value|) per
+  // observable; defaults in synth.cpp. A row's uncertainty is this combined with the
+  // standard error of the simulated mean it was drawn around.
   std::map<std::string, std::pair<double, double>> noise;
   double noise_scale = 1.0;
   int replicates = 4;  // seeds averaged per simulated point
