@@ -220,6 +220,18 @@ int run_emulator_loop_command(Connection& c, const v1::Dataset& d, const loop::D
   if (!rep.ok()) return std::cerr << "demctl: loop failed: " << rep.error().to_string() << "\n", kExitFailed;
   if (!run.quiet) std::cout << rep->text();
   nlohmann::json j = rep->to_json();
+  if (dem.confirm) {
+    DemLoopFlags on_dem = dem;
+    on_dem.preset = data->preset;  // the DEM the emulator stands in for
+    on_dem.sets.clear();
+    auto sim = make_simulator(c, on_dem, "loop " + ds.name + " / confirmation on " + dem.emulator);
+    auto conf = loop::confirm_on_simulator(*rep, *em, ds, *sim, data->seeds, dem.confirm_runs);
+    if (!conf.ok()) return std::cerr << "demctl: confirmation: " << conf.error().to_string() << "\n", kExitFailed;
+    if (!run.quiet) std::cout << conf->text();
+    j["confirmation"] = conf->to_json();
+    j["confirmation"]["new_runs"] = sim->cost().simulations;
+    j["confirmation"]["reused_runs"] = sim->cost().reused;
+  }
   j["command"] = command;
   j["code_version"] = DEM_CODE_VERSION;
   j["dataset_id"] = d.id();

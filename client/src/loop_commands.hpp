@@ -47,6 +47,8 @@ struct DemLoopFlags {
   std::string emulator;  // loop: fit and decide on this stored emulator instead of the DEM
   int bootstrap = 199;       // with emulator: null datasets of the LR test
   int power_datasets = 100;  // with emulator: datasets per power / false-positive estimate
+  bool confirm = false;      // with emulator: run the chosen model on the DEM at its fitted points
+  int confirm_runs = 30;     // at most this many DEM runs for it
 };
 
 // `demctl loop DATASET`: fetches the dataset, runs the loop with the DEM through demd.

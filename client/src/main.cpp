@@ -438,6 +438,11 @@ int main(int argc, char** argv) {
   loop_cmd->add_option("--bootstrap", dem_flags.bootstrap, "with --emulator: null datasets of the likelihood-ratio test")
       ->check(CLI::Range(19, 100000))
       ->capture_default_str();
+  loop_cmd->add_flag("--confirm", dem_flags.confirm,
+                     "with --emulator: run the chosen model on the DEM at its fitted points, emulator vs DEM");
+  loop_cmd->add_option("--confirm-runs", dem_flags.confirm_runs, "with --confirm: at most this many DEM runs")
+      ->check(CLI::Range(1, 30))
+      ->capture_default_str();
   loop_cmd->add_option("--power-datasets", dem_flags.power_datasets,
                        "with --emulator: simulated datasets per power and false-positive estimate")
       ->check(CLI::Range(0, 100000))

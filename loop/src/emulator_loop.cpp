@@ -32,6 +32,26 @@ double power_size(const EmulatorInput& in) {
   return base_value(in.param) + 0.5 * (in.hi - base_value(in.param));
 }
 
+// The emulator's inputs for a model at one point: adhesion 10^log_f, the term (if any) at
+// phi (wall adhesion: a log10 ratio to the particles'), everything else at its fixed or
+// base value, the feeders at `rps`.
+ParamMap model_inputs(const EmulatorData& data, const std::vector<EmulatorInput>& inputs, double log_f,
+                      const std::string& term, double phi, double rps) {
+  ParamMap at;
+  const double f = std::pow(10.0, log_f);
+  for (const auto& in : inputs) {
+    if (in.param == "adhesion_force") at[in.param] = f;
+    else if (in.param == "rps") at[in.param] = rps;
+    else if (in.param == "wall_adhesion_force") {
+      const double ratio = term == in.param ? phi : 0.0;
+      at[in.param] = std::clamp(f * std::pow(10.0, ratio), in.lo, in.hi);
+    } else if (in.param == term) at[in.param] = phi;
+    else if (auto it = data.fixed_params.find(in.param); it != data.fixed_params.end()) at[in.param] = it->second;
+    else at[in.param] = base_value(in.param);
+  }
+  return at;
+}
+
 struct Row {
   int index = 0, level = 0;
   bool repose_family = true;
@@ -86,19 +106,7 @@ class Problem {
   const std::vector<Row>& rows() const { return rows_; }
 
   ObservableEmulator::Prediction predict(const Row& r, double log_f, const Term& t, double phi) const {
-    ParamMap at;
-    const double f = std::pow(10.0, log_f);
-    for (const auto& in : r.oe->inputs) {
-      if (in.param == "adhesion_force") at[in.param] = f;
-      else if (in.param == "rps") at[in.param] = r.rps;
-      else if (in.param == "wall_adhesion_force") {
-        const double ratio = t.param == in.param ? phi : 0.0;
-        at[in.param] = std::clamp(f * std::pow(10.0, ratio), in.lo, in.hi);
-      } else if (in.param == t.param) at[in.param] = phi;
-      else if (auto it = data_.fixed_params.find(in.param); it != data_.fixed_params.end()) at[in.param] = it->second;
-      else at[in.param] = base_value(in.param);
-    }
-    return r.oe->predict(at);
+    return r.oe->predict(model_inputs(data_, r.oe->inputs, log_f, t.param, phi, r.rps));
   }
 
   // Negative log likelihood of one level's rows (in `mask`) at log10 adhesion log_f.
@@ -551,6 +559,124 @@ std::string EmulatorLoopReport::text() const {
         << " over " << c.n << " rows\n";
   }
   s << "\nVerdict: " << verdict << ". " << conclusion << "\n";
+  return s.str();
+}
+
+Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& rep, const Emulator& em, const Dataset& ds,
+                                          Simulator& sim, std::vector<std::uint64_t> seeds, int max_runs) {
+  if (seeds.empty()) return invalid_argument("seeds", "at least one seed");
+  if (max_runs < 1) return invalid_argument("max_runs", "at least one run");
+  const auto& fit = rep.final_model;
+  const auto& data = em.data();
+  // The points: (level, experiment, rps) the dataset measures, at the fitted adhesion.
+  struct Want {
+    int level;
+    Experiment e;
+    double rps;
+  };
+  std::vector<Want> wants;
+  for (const auto& m : ds.rows) {
+    Experiment e = Experiment::kNone;
+    if (m.observable == "repose_angle_deg" || m.observable == "porosity" || m.observable == "bulk_density_kg_m3")
+      e = Experiment::kRepose;
+    else if (m.observable == "alpha_short") e = Experiment::kShortFeeder;
+    else if (m.observable == "alpha_long") e = Experiment::kLongFeeder;
+    else if (m.observable == "feed_rate_g_s") e = m.feeder == "long" ? Experiment::kLongFeeder : Experiment::kShortFeeder;
+    if (e == Experiment::kNone) continue;
+    const int level = static_cast<int>(std::lower_bound(fit.levels.begin(), fit.levels.end(), m.moisture_pct) -
+                                       fit.levels.begin());
+    if (level >= static_cast<int>(fit.levels.size()) || !std::isfinite(fit.log10_adhesion[static_cast<size_t>(level)]))
+      continue;
+    const double rps = e == Experiment::kRepose ? kNan : (std::isfinite(m.rps) ? m.rps : 0.8);
+    bool seen = false;
+    for (const auto& w : wants)
+      seen |= w.level == level && w.e == e && (e == Experiment::kRepose || w.rps == rps);
+    if (!seen) wants.push_back({level, e, rps});
+  }
+  Confirmation out;
+  if (wants.empty()) return invalid_argument("dataset", "no row the fitted model predicts");
+  while (seeds.size() > 1 && wants.size() * seeds.size() > static_cast<size_t>(max_runs)) seeds.pop_back();
+  if (wants.size() * seeds.size() > static_cast<size_t>(max_runs)) {
+    out.note = "only " + std::to_string(max_runs) + " of " + std::to_string(wants.size()) + " points run (the run limit)";
+    wants.resize(static_cast<size_t>(max_runs));
+  }
+  SimRequest req;
+  req.seeds = seeds;
+  req.stage = "confirmation";
+  for (const auto& w : wants) {
+    SimPoint p;
+    p.experiment = w.e;
+    const auto inputs = data.inputs_of(w.e);
+    p.params = model_inputs(data, inputs, fit.log10_adhesion[static_cast<size_t>(w.level)], fit.term, fit.term_value,
+                            std::isfinite(w.rps) ? w.rps : 0.8);
+    if (w.e == Experiment::kRepose) p.params.erase("rps");
+    for (const auto& [k, v] : data.fixed_params) p.params.emplace(k, v);
+    p.options = data.fixed_options;
+    if (p.params.count("rolling_friction") && !p.options.count("rolling_model")) p.options["rolling_model"] = "epsd";
+    if (p.params.count("size_spread") && !p.options.count("size_distribution")) p.options["size_distribution"] = "lognormal";
+    req.points.push_back(p);
+  }
+  auto res = sim.evaluate(req);
+  if (!res.ok()) return res.error();
+  out.runs = static_cast<int>(wants.size() * seeds.size());
+  double z2 = 0;
+  int nz = 0;
+  for (size_t i = 0; i < wants.size(); ++i) {
+    for (const auto& oe : em.observables()) {
+      if (oe.experiment != wants[i].e) continue;
+      auto it = (*res)[i].find(oe.observable);
+      if (it == (*res)[i].end()) continue;
+      ConfirmationPoint cp;
+      cp.moisture_pct = fit.levels[static_cast<size_t>(wants[i].level)];
+      cp.experiment = std::string(experiment_name(wants[i].e));
+      cp.observable = oe.observable;
+      cp.rps = wants[i].rps;
+      ParamMap at = req.points[i].params;
+      const auto p = oe.predict(at);
+      cp.emulator_mean = p.mean;
+      cp.emulator_sd = std::sqrt(p.latent_var);
+      cp.simulated_mean = it->second.mean;
+      cp.replicates = it->second.replicates;
+      cp.simulated_se = std::isfinite(it->second.std_error) && it->second.replicates > 1
+                            ? it->second.std_error
+                            : std::sqrt(p.sim_var / std::max(1, it->second.replicates));
+      cp.z = (cp.simulated_mean - cp.emulator_mean) / std::sqrt(p.latent_var + cp.simulated_se * cp.simulated_se);
+      if (std::isfinite(cp.z)) z2 += cp.z * cp.z, ++nz;
+      out.points.push_back(cp);
+    }
+  }
+  out.z_rms = nz > 0 ? std::sqrt(z2 / nz) : kNan;
+  out.consistent = std::isfinite(out.z_rms) && out.z_rms < 2;
+  return out;
+}
+
+nlohmann::json Confirmation::to_json() const {
+  using nlohmann::json;
+  auto num = [](double v) { return std::isfinite(v) ? json(v) : json(nullptr); };
+  json pts = json::array();
+  for (const auto& p : points)
+    pts.push_back({{"moisture_pct", p.moisture_pct}, {"experiment", p.experiment}, {"observable", p.observable},
+                   {"rps", num(p.rps)}, {"emulator_mean", num(p.emulator_mean)}, {"emulator_sd", num(p.emulator_sd)},
+                   {"simulated_mean", num(p.simulated_mean)}, {"simulated_se", num(p.simulated_se)},
+                   {"replicates", p.replicates}, {"z", num(p.z)}});
+  return {{"runs", runs}, {"points", pts}, {"z_rms", num(z_rms)}, {"consistent", consistent}, {"note", note}};
+}
+
+std::string Confirmation::text() const {
+  std::ostringstream s;
+  s << "\nConfirmation on the DEM at the fitted points (" << runs << " runs):\n";
+  s << "  moisture  experiment     observable           emulator          DEM               z\n";
+  for (const auto& p : points) {
+    char buf[256];
+    std::snprintf(buf, sizeof buf, "  %-8s  %-13s  %-19s  %-8s +- %-6s %-8s +- %-6s %s\n", fmt(p.moisture_pct).c_str(),
+                  p.experiment.c_str(), p.observable.c_str(), fmt(p.emulator_mean).c_str(), fmt(p.emulator_sd, 2).c_str(),
+                  fmt(p.simulated_mean).c_str(), fmt(p.simulated_se, 2).c_str(), fmt(p.z, 2).c_str());
+    s << buf;
+  }
+  s << "  z-RMS " << fmt(z_rms, 3) << ": "
+    << (consistent ? "the emulator holds where the decision was made"
+                   : "the emulator and the DEM disagree here: rebuild the emulator with more points before trusting the decision")
+    << (note.empty() ? "" : " (" + note + ")") << "\n";
   return s.str();
 }
 

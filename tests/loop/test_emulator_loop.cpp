@@ -140,6 +140,61 @@ TEST(EmulatorLoop, ReportsItsOwnPowerFalsePositivesAndCrossPrediction) {
   EXPECT_EQ(rep->to_json()["verdict"], "term_added");
 }
 
+// The world as a Simulator (what the DEM is to a real emulator), optionally biased on the
+// heap angle so that the emulator no longer stands in for it.
+class WorldSimulator final : public Simulator {
+ public:
+  explicit WorldSimulator(double angle_bias) : bias_(angle_bias) {}
+  std::string name() const override { return "world"; }
+  Result<std::vector<SimOutcome>> evaluate(const SimRequest& req) override {
+    std::vector<SimOutcome> out;
+    for (const auto& p : req.points) {
+      const double f = p.params.at("adhesion_force"), mu = p.params.at("rolling_friction");
+      SimOutcome o;
+      if (p.experiment == Experiment::kRepose) {
+        o["repose_angle_deg"] = {world("repose_angle_deg", f, mu, 0.8) + bias_, 0.3 / std::sqrt(2.0), 2};
+        o["porosity"] = {world("porosity", f, mu, 0.8), 0.002 / std::sqrt(2.0), 2};
+      } else {
+        o["alpha_short"] = {world("alpha_short", f, mu, p.params.at("rps")), 0.05 / std::sqrt(2.0), 2};
+      }
+      runs_ += static_cast<int>(req.seeds.size());
+      out.push_back(o);
+    }
+    return out;
+  }
+  SimCost cost() const override { return {}; }
+  nlohmann::json describe() const override { return {}; }
+  int runs() const { return runs_; }
+
+ private:
+  double bias_;
+  int runs_ = 0;
+};
+
+TEST(EmulatorLoop, TheChosenModelIsConfirmedOnTheSimulatorItStandsFor) {
+  EmulatorLoopOptions o;
+  o.bootstrap = 19;
+  o.power_datasets = 0;
+  o.candidates = {"rolling_friction"};
+  const Dataset ds = dataset(0.2, 7);
+  auto rep = run_emulator_loop(ds, emulator(), o);
+  ASSERT_TRUE(rep.ok());
+  WorldSimulator same(0.0), biased(5.0);
+  auto good = confirm_on_simulator(*rep, emulator(), ds, same);
+  ASSERT_TRUE(good.ok()) << good.error().to_string();
+  EXPECT_EQ(good->runs, 20);  // 5 levels x (repose, short feeder) x 2 seeds
+  EXPECT_EQ(same.runs(), 20);
+  EXPECT_EQ(good->points.size(), 15u);
+  EXPECT_TRUE(good->consistent) << good->text();
+  auto bad = confirm_on_simulator(*rep, emulator(), ds, biased);
+  ASSERT_TRUE(bad.ok());
+  EXPECT_FALSE(bad->consistent) << bad->text();
+  auto capped = confirm_on_simulator(*rep, emulator(), ds, same, {1, 2}, 6);
+  ASSERT_TRUE(capped.ok());
+  EXPECT_LE(capped->runs, 6);
+  EXPECT_FALSE(capped->note.empty());
+}
+
 TEST(EmulatorLoop, PreflightSaysWhenNoTermCanBeTested) {
   Dataset ds = dataset(0.0, 1);
   ds.rows.resize(3);  // one level, three rows: the base fits one adhesion

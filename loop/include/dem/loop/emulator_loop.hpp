@@ -15,6 +15,7 @@
 // power, measured on datasets simulated from the fitted models.
 #include "dem/loop/dataset.hpp"
 #include "dem/loop/emulator.hpp"
+#include "dem/loop/simulator.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -86,6 +87,34 @@ struct EmulatorLoopReport {
   nlohmann::json to_json() const;
   std::string text() const;  // the report a person reads
 };
+
+// The chosen model run on the simulator the emulator stands in for (the DEM through
+// demd), at its fitted points: per moisture level, every experiment (and speed) the
+// dataset measures there, at `seeds`. At most `max_runs` runs: fewer seeds first, then
+// fewer levels (said in `note`). Per observable the discrepancy
+// z = (simulated mean - emulator mean) / sqrt(emulator latent variance + the simulated
+// mean's own variance).
+struct ConfirmationPoint {
+  double moisture_pct = 0;
+  std::string experiment, observable;
+  double rps = kNan;
+  double emulator_mean = kNan, emulator_sd = kNan, simulated_mean = kNan, simulated_se = kNan, z = kNan;
+  int replicates = 0;
+};
+
+struct Confirmation {
+  int runs = 0;
+  std::vector<ConfirmationPoint> points;
+  double z_rms = kNan;
+  bool consistent = false;  // z_rms < 2: the emulator holds where the decision was made
+  std::string note;
+  nlohmann::json to_json() const;
+  std::string text() const;
+};
+
+Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& report, const Emulator& emulator,
+                                          const Dataset& dataset, Simulator& simulator,
+                                          std::vector<std::uint64_t> seeds = {1, 2}, int max_runs = 30);
 
 Result<EmulatorLoopReport> run_emulator_loop(const Dataset& dataset, const Emulator& emulator,
                                              const EmulatorLoopOptions& options = {});
