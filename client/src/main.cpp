@@ -545,7 +545,7 @@ int main(int argc, char** argv) {
     if (*emu) {
       if (*emu_build) {
         emu_opt.owner = owner;
-        emu_opt.wait = !emu_no_wait;
+        emu_opt.wait = !emu_no_wait && !emu_no_submit;  // collecting only: what is there now
         emu_opt.submit = !emu_no_submit;
         emu_opt.command = cmdline;
         return dem::client::emulator_build(conn, emu_opt);

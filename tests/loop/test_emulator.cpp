@@ -7,6 +7,9 @@
 #include <random>
 
 #include "dem/loop/emulator.hpp"
+#include "dem/physics_version.hpp"
+
+#include <fstream>
 
 using namespace dem;
 using namespace dem::loop;
@@ -191,6 +194,24 @@ TEST(Emulator, AnswersTheLoopAsASimulator) {
   ASSERT_TRUE(sim.evaluate(req).ok());
   ASSERT_EQ(sim.warnings().size(), 1u);
   EXPECT_NE(sim.warnings()[0].find("outside"), std::string::npos);
+}
+
+// The emulator the repository ships (data/emulators/quick.json, docs/loop.md): a valid
+// file whose runs are one physics version, and one the fit accepts. A physics change
+// makes it stale (said here, not failed: its rebuild takes hours of compute).
+TEST(Emulator, TheShippedFileIsValid) {
+  std::ifstream in(DEM_REPO_DIR "/data/emulators/quick.json");
+  ASSERT_TRUE(in.good());
+  const auto d = emulator_from_json(nlohmann::json::parse(in));
+  ASSERT_TRUE(d.ok()) << d.error().to_string();
+  EXPECT_TRUE(check_emulator(*d).ok());
+  EXPECT_EQ(d->preset, "quick");
+  EXPECT_EQ(d->points * d->seeds.size() * d->experiments.size(), d->runs.size());
+  auto em = Emulator::fit(*d);
+  ASSERT_TRUE(em.ok()) << em.error().to_string();
+  if (d->physics_version != kPhysicsVersion)
+    std::printf("note: data/emulators/quick.json is of physics %s, the code's is %s: stale, rebuild it\n",
+                d->physics_version.c_str(), kPhysicsVersion);
 }
 
 }  // namespace
