@@ -298,22 +298,31 @@ int emulator_build(Connection& c, const EmulatorBuildOptions& o) {
   // Submit what the database neither holds nor runs, then wait for the design to finish.
   const auto started = std::chrono::steady_clock::now();
   int last_done = -1;
+  BatchProgress progress;
   std::map<loop::Experiment, std::map<RunKey, v1::Job>> matched;
   for (bool submitted = !o.submit;;) {
     int total = 0, done = 0;
     bool submitted_now = false;
+    std::vector<v1::Job> design_jobs;  // for the progress line
     for (auto e : d.experiments) {
       const auto runs = d.design_runs(e);
       auto jobs = jobs_with_tag(c, tag_of(d.name, e));
       if (!jobs.ok()) return std::cerr << "demctl: " << jobs.error().message << "\n", kExitFailed;
       matched[e] = match_jobs(*jobs, runs, d.preset);
+      for (const auto& [key, job] : matched[e]) design_jobs.push_back(job);
       std::vector<loop::EmulatorRun> missing;
       for (const auto& run : runs) {
         auto it = matched[e].find({run.point, run.seed});
         ++total;
         if (it == matched[e].end()) {
-          if (carried[e].count({run.point, run.seed})) ++done;
-          else missing.push_back(run);
+          if (carried[e].count({run.point, run.seed})) {
+            ++done;
+            v1::Job carried_run;  // done before this build: counted as finished work
+            carried_run.set_state(v1::JOB_STATE_SUCCEEDED);
+            design_jobs.push_back(carried_run);
+          } else {
+            missing.push_back(run);
+          }
         } else if (!active(it->second.state())) {
           ++done;
         }
@@ -326,10 +335,10 @@ int emulator_build(Connection& c, const EmulatorBuildOptions& o) {
     }
     submitted = true;
     if (submitted_now) continue;  // list again: the new jobs now match
+    progress.update(design_jobs, std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
     if (done != last_done) {
-      const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-      std::cerr << "demctl: emulator " << d.name << ": " << done << "/" << total << " runs done, " << fixed4(el / 60)
-                << " min\n";
+      std::cerr << "demctl: emulator " << d.name << ": " << done << "/" << total << " runs done, ETA "
+                << (done == total ? std::string("0s") : duration_text(progress.eta_s())) << "\n";
       last_done = done;
     }
     if (!o.wait || done == total) break;

@@ -169,19 +169,6 @@ class Client {
 
 void print_json(const json& j) { std::cout << j.dump(2) << "\n"; }
 
-// "1d3h", "4m05s", "12s".
-std::string duration_text(double s) {
-  if (!(s >= 0)) return "?";
-  const auto t = static_cast<int64_t>(std::lround(s));
-  char buf[32];
-  if (t >= 3600)
-    std::snprintf(buf, sizeof buf, "%lldh%02lldm", static_cast<long long>(t / 3600), static_cast<long long>(t % 3600 / 60));
-  else if (t >= 60)
-    std::snprintf(buf, sizeof buf, "%lldm%02llds", static_cast<long long>(t / 60), static_cast<long long>(t % 60));
-  else
-    std::snprintf(buf, sizeof buf, "%llds", static_cast<long long>(t));
-  return buf;
-}
 
 // Follows a job until it ends. On a terminal: one redrawn progress bar with ETA; piped:
 // one plain line per state change or per whole percent.
@@ -206,7 +193,7 @@ int watch(Client& c, const Global& g, int64_t id, FILE* out, v1::Job* final_job)
                    dem::server::state_name(j.state()).c_str(), std::string(static_cast<size_t>(filled), '#').c_str(),
                    std::string(static_cast<size_t>(kBar - filled), '.').c_str(), percent,
                    j.progress().phase().c_str(),
-                   j.state() == v1::JOB_STATE_RUNNING ? duration_text(j.progress().eta_seconds()).c_str() : "-");
+                   j.state() == v1::JOB_STATE_RUNNING ? dem::client::duration_text(j.progress().eta_seconds()).c_str() : "-");
       std::fflush(out);
     } else if (j.state() != last_state || percent != last_percent) {
       std::fprintf(out, "job=%lld state=%s progress=%.3f phase=%s eta_s=%s\n", static_cast<long long>(id),
@@ -670,24 +657,36 @@ int main(int argc, char** argv) {
     }
     std::cerr << "demctl: sweep " << sid << ": " << resp.job_ids_size() << " jobs (" << resp.cached_count()
               << " from the database)\n";
+    // A redrawn bar with ETA on a terminal; piped, a line per change of the done count.
+    const bool tty = isatty(fileno(stderr)) != 0;
+    const auto started = std::chrono::steady_clock::now();
+    dem::client::BatchProgress progress;
     int last_done = -1;
     for (;;) {
-      v1::GetSweepRequest gr;
-      gr.set_id(sid);
-      v1::Sweep s;
-      auto gctx = c.ctx();
-      const auto gst = c.stub().GetSweep(gctx.get(), gr, &s);
-      if (!gst.ok()) return report(gst, g);
-      int done = 0;
-      for (const char* k : {"SUCCEEDED", "FAILED", "CANCELLED"})
-        if (auto it = s.state_counts().find(k); it != s.state_counts().end()) done += it->second;
-      if (done != last_done) {
-        std::cerr << "demctl: sweep " << sid << ": " << done << "/" << s.job_count() << " done\n";
-        last_done = done;
+      std::vector<v1::Job> jobs;
+      v1::ListJobsRequest lr;
+      lr.set_sweep_id(sid);
+      lr.set_page_size(1000);
+      for (;;) {
+        v1::ListJobsResponse page;
+        auto lctx = c.ctx();
+        const auto lst = c.stub().ListJobs(lctx.get(), lr, &page);
+        if (!lst.ok()) return report(lst, g);
+        jobs.insert(jobs.end(), page.jobs().begin(), page.jobs().end());
+        if (page.next_page_token() == 0) break;
+        lr.set_page_token(page.next_page_token());
       }
-      if (s.done()) break;
+      progress.update(jobs, std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
+      if (tty) {
+        std::cerr << "\r\033[Kdemctl: sweep " << sid << " " << progress.line() << std::flush;
+      } else if (progress.done() != last_done) {
+        std::cerr << "demctl: sweep " << sid << ": " << progress.line(0) << "\n";
+      }
+      last_done = progress.done();
+      if (progress.done() == progress.total()) break;
       std::this_thread::sleep_for(std::chrono::seconds(1));
     }
+    if (tty) std::cerr << "\n";
     v1::GetResultsRequest rr;
     rr.set_sweep_id(sid);
     return print_results(c, g, rr, axis_order);

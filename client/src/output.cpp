@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <ctime>
+#include <limits>
 #include <map>
 #include <set>
 #include <sstream>
@@ -23,6 +24,56 @@ std::string number(double v) {
   char buf[64];
   auto [p, ec] = std::to_chars(buf, buf + sizeof buf, v);
   return ec == std::errc() ? std::string(buf, p) : std::to_string(v);
+}
+
+std::string duration_text(double s) {
+  if (!(s >= 0) || !std::isfinite(s)) return "?";
+  const auto t = static_cast<int64_t>(std::lround(s));
+  char buf[32];
+  if (t >= 3600)
+    std::snprintf(buf, sizeof buf, "%lldh%02lldm", static_cast<long long>(t / 3600), static_cast<long long>(t % 3600 / 60));
+  else if (t >= 60)
+    std::snprintf(buf, sizeof buf, "%lldm%02llds", static_cast<long long>(t / 60), static_cast<long long>(t % 60));
+  else
+    std::snprintf(buf, sizeof buf, "%llds", static_cast<long long>(t));
+  return buf;
+}
+
+void BatchProgress::update(const std::vector<v1::Job>& jobs, double elapsed_s) {
+  total_ = static_cast<int>(jobs.size());
+  done_ = failed_ = 0;
+  work_ = 0;
+  for (const auto& j : jobs) {
+    const auto s = j.state();
+    if (s == v1::JOB_STATE_SUCCEEDED || s == v1::JOB_STATE_FAILED || s == v1::JOB_STATE_CANCELLED) {
+      ++done_;
+      failed_ += s != v1::JOB_STATE_SUCCEEDED;
+      work_ += 1;
+    } else if (s == v1::JOB_STATE_RUNNING) {
+      work_ += std::clamp(j.progress().fraction(), 0.0, 1.0);
+    }
+  }
+  if (first_work_ < 0) first_work_ = work_, first_elapsed_ = elapsed_s;
+  elapsed_ = elapsed_s;
+}
+
+double BatchProgress::eta_s() const {
+  const double rate = (work_ - first_work_) / std::max(1e-9, elapsed_ - first_elapsed_);
+  if (done_ == total_) return 0;
+  return rate > 0 ? (total_ - work_) / rate : std::numeric_limits<double>::quiet_NaN();
+}
+
+std::string BatchProgress::line(int width) const {
+  std::string out;
+  if (width > 0) {
+    const int filled = total_ > 0 ? static_cast<int>(width * work_ / total_) : 0;
+    out = "[" + std::string(static_cast<size_t>(std::clamp(filled, 0, width)), '#') +
+          std::string(static_cast<size_t>(width - std::clamp(filled, 0, width)), '.') + "] ";
+  }
+  out += std::to_string(done_) + "/" + std::to_string(total_) + " done";
+  if (failed_ > 0) out += " (" + std::to_string(failed_) + " failed)";
+  out += ", ETA " + (done_ == total_ ? std::string("0s") : duration_text(eta_s()));
+  return out;
 }
 
 json json_number(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }

@@ -20,6 +20,25 @@ std::string render(const Table& t, Format f);  // table or csv (json is built se
 std::string number(double v);                  // shortest round-trip text; "nan" for NaN
 nlohmann::json json_number(double v);          // null for NaN/inf
 std::string iso_time(int64_t unix_ms);         // "" for 0
+std::string duration_text(double seconds);     // "1h03m", "4m05s", "12s"; "?" when unknown
+
+// Progress of a batch of jobs (a sweep, an emulator's design): finished jobs count 1,
+// running ones their progress fraction. The ETA is the remaining work over the rate of
+// work since the first look (so jobs answered from the database do not make it optimistic).
+class BatchProgress {
+ public:
+  void update(const std::vector<v1::Job>& jobs, double elapsed_s);
+  int total() const { return total_; }
+  int done() const { return done_; }
+  int failed() const { return failed_; }
+  double eta_s() const;
+  // "[########............] 12/48 done (1 failed), ETA 1h02m"; `width` 0: no bar.
+  std::string line(int width = 24) const;
+
+ private:
+  int total_ = 0, done_ = 0, failed_ = 0;
+  double work_ = 0, first_work_ = -1, elapsed_ = 0, first_elapsed_ = 0;
+};
 
 Table results_table(const v1::GetResultsResponse& r, const std::vector<std::string>& axis_order);
 // One row per sweep point: over its succeeded replicates, each column's mean, its

@@ -4,6 +4,7 @@
 
 #include <fstream>
 
+#include "output.hpp"
 #include "test_support.hpp"
 
 namespace dem::test {
@@ -251,6 +252,34 @@ TEST_F(DemctlTest, ImportRefusesBadFilesWholeAndExportsTheFormat) {
   ASSERT_GE(j["datasets"].size(), 2u);
   EXPECT_EQ(j["datasets"][0]["name"], "cli_again");
   EXPECT_EQ(j["datasets"][0]["measurements"], 2);
+}
+
+}  // namespace
+}  // namespace dem::test
+
+namespace dem::test {
+namespace {
+
+// The ETA counts work since the first look: a batch half answered from the database
+// at the start does not look twice as fast as it runs.
+TEST(BatchProgress, EtaFromTheRateOfWorkSinceTheFirstLook) {
+  auto job = [](v1::JobState s, double fraction = 0) {
+    v1::Job j;
+    j.set_state(s);
+    j.mutable_progress()->set_fraction(fraction);
+    return j;
+  };
+  client::BatchProgress p;
+  p.update({job(v1::JOB_STATE_SUCCEEDED), job(v1::JOB_STATE_SUCCEEDED), job(v1::JOB_STATE_RUNNING, 0.5),
+            job(v1::JOB_STATE_QUEUED)},
+           10);
+  EXPECT_NE(p.line(0).find("ETA ?"), std::string::npos) << p.line(0);  // no rate yet
+  p.update({job(v1::JOB_STATE_SUCCEEDED), job(v1::JOB_STATE_SUCCEEDED), job(v1::JOB_STATE_FAILED),
+            job(v1::JOB_STATE_RUNNING, 0.5)},
+           20);
+  EXPECT_NEAR(p.eta_s(), 5.0, 1e-9);  // 1 unit of work in 10 s, 0.5 left
+  EXPECT_EQ(p.line(0), "3/4 done (1 failed), ETA 5s");
+  EXPECT_EQ(p.line(8).substr(0, 10), "[#######.]");
 }
 
 }  // namespace
