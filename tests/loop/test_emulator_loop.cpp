@@ -61,8 +61,11 @@ const Emulator& emulator() {
   return em;
 }
 
-// Five moisture levels, adhesion rising with moisture; angle, porosity, alpha at each.
-Dataset dataset(double hidden_mu_r, std::uint64_t seed) {
+// Five moisture levels, adhesion rising with moisture (log-linear, or a sigmoid: a map
+// the base model's free per-level adhesion holds as well); angle, porosity, alpha at
+// each. `alpha_scale`: an effect outside every candidate (the feeders deliver less than
+// any adhesion or rolling resistance explains, as a hidden wall friction would).
+Dataset dataset(double hidden_mu_r, std::uint64_t seed, bool sigmoid = false, double alpha_scale = 1.0) {
   Dataset ds;
   ds.name = "world-" + std::to_string(seed);
   std::mt19937_64 rng(seed);
@@ -70,13 +73,14 @@ Dataset dataset(double hidden_mu_r, std::uint64_t seed) {
   const double u_angle = 1.5, u_por = 0.01, u_alpha = 0.3;
   for (int l = 0; l < 5; ++l) {
     const double moisture = 4 + 4 * l;
-    const double f = std::pow(10.0, -7.0 + 0.5 * l);
+    const double f = sigmoid ? std::pow(10.0, -7.5 + 2.5 / (1 + std::exp(-2.5 * (l - 2))))
+                             : std::pow(10.0, -7.0 + 0.5 * l);
     for (const auto& [obs, u] : {std::pair<const char*, double>{"repose_angle_deg", u_angle}, {"porosity", u_por},
                                  {"alpha_short", u_alpha}}) {
       Measurement m;
       m.moisture_pct = moisture;
       m.observable = obs;
-      m.value = world(obs, f, hidden_mu_r, 0.8) + u * z(rng);
+      m.value = world(obs, f, hidden_mu_r, 0.8) * (std::string(obs) == "alpha_short" ? alpha_scale : 1.0) + u * z(rng);
       m.uncertainty = u;
       m.rps = 0.8;
       m.row = static_cast<int>(ds.rows.size()) + 2;
@@ -115,6 +119,33 @@ TEST(EmulatorLoop, HiddenRollingResistanceIsNamedAndNothingHiddenAddsNothing) {
   EXPECT_NEAR(mu_sum / named, 0.2, 0.05);  // within 25 %
   EXPECT_LE(false_added, trials / 10) << "false positives";
   EXPECT_GE(base_ok, trials * 7 / 10);
+}
+
+// Truths outside the model class: a sigmoid adhesion map with nothing hidden adds
+// nothing; an effect no candidate has is called unexplained, not given to a candidate.
+TEST(EmulatorLoop, OutsideTheModelClass) {
+  EmulatorLoopOptions o;
+  o.bootstrap = 49;
+  o.power_datasets = 0;
+  o.candidates = {"rolling_friction"};
+  const int trials = 20;
+  int sigmoid_added = 0, other_added = 0, other_unexplained = 0;
+  for (int t = 0; t < trials; ++t) {
+    o.seed = 1 + static_cast<std::uint64_t>(t);
+    auto sig = run_emulator_loop(dataset(0.0, 900 + t, true), emulator(), o);
+    ASSERT_TRUE(sig.ok());
+    sigmoid_added += sig->verdict == "term_added";
+    auto other = run_emulator_loop(dataset(0.0, 1300 + t, false, 0.7), emulator(), o);
+    ASSERT_TRUE(other.ok());
+    other_added += other->verdict == "term_added";
+    other_unexplained += other->verdict == "unexplained";
+  }
+  std::printf("sigmoid adhesion map, nothing hidden: a term added in %d of %d; feeders at 0.7x (no candidate): "
+              "a term added in %d, unexplained in %d of %d\n",
+              sigmoid_added, trials, other_added, other_unexplained, trials);
+  EXPECT_LE(sigmoid_added, trials / 10);
+  EXPECT_LE(other_added, trials / 10);
+  EXPECT_GE(other_unexplained, trials * 9 / 10);
 }
 
 TEST(EmulatorLoop, ReportsItsOwnPowerFalsePositivesAndCrossPrediction) {
