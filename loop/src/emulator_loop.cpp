@@ -327,21 +327,36 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     s.off = terms[c].off;
     s.value = fits[c].phi;
     s.lr = std::max(0.0, 2 * (base.nll - fits[c].nll));
-    // Profile interval on a grid, linearly interpolated at the 3.84 crossing.
+    // Profile interval: the profile on a grid and at the optimum (0 there), walked out
+    // from the optimum to the first point above 3.84 on each side, interpolated linearly.
     constexpr int kProfile = 25;
-    std::vector<double> xs, prof;
+    std::vector<std::pair<double, double>> prof = {{s.value, 0.0}};
     for (int k = 0; k < kProfile; ++k) {
       const double x = terms[c].lo + (terms[c].hi - terms[c].lo) * k / (kProfile - 1);
-      xs.push_back(x);
-      prof.push_back(2 * (prob.fit_at(terms[c], x, y).nll - fits[c].nll));
+      if (x != s.value) prof.push_back({x, std::max(0.0, 2 * (prob.fit_at(terms[c], x, y).nll - fits[c].nll))});
     }
+    std::sort(prof.begin(), prof.end());
+    const size_t at = static_cast<size_t>(
+        std::find_if(prof.begin(), prof.end(), [&](const auto& q) { return q.first == s.value; }) - prof.begin());
+    auto crossing = [&](size_t inner, size_t outer) {
+      const auto [x0, p0] = prof[inner];
+      const auto [x1, p1] = prof[outer];
+      return x0 + (x1 - x0) * (kProfile95 - p0) / (p1 - p0);
+    };
     s.lo = terms[c].lo, s.hi = terms[c].hi;
-    for (int k = 0; k + 1 < kProfile; ++k) {
-      if (xs[k + 1] <= s.value && prof[k] > kProfile95 && prof[k + 1] <= kProfile95)
-        s.lo = xs[k] + (xs[k + 1] - xs[k]) * (prof[k] - kProfile95) / (prof[k] - prof[k + 1]);
-      if (xs[k] >= s.value && prof[k] <= kProfile95 && prof[k + 1] > kProfile95)
-        s.hi = xs[k] + (xs[k + 1] - xs[k]) * (kProfile95 - prof[k]) / (prof[k + 1] - prof[k]);
-    }
+    for (size_t k = at; k-- > 0;)
+      if (prof[k].second > kProfile95) {
+        s.lo = crossing(k + 1, k);
+        break;
+      }
+    for (size_t k = at + 1; k < prof.size(); ++k)
+      if (prof[k].second > kProfile95) {
+        s.hi = crossing(k - 1, k);
+        break;
+      }
+    const double span = terms[c].hi - terms[c].lo;
+    if (s.value <= terms[c].lo + 1e-3 * span || s.value >= terms[c].hi - 1e-3 * span)
+      s.note = "at the bound of the emulator's range: the data ask for more than it covers";
     s.off_excluded = 2 * (prob.fit_at(terms[c], terms[c].off, y).nll - fits[c].nll) > kProfile95;
     s.power_size = power_size(*term_inputs[c]);
     rep.terms.push_back(s);
@@ -471,13 +486,20 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
   const double chi2 = rep.base.z_rms * rep.base.z_rms * n;
   const double p_fit = dof > 0 ? chi_square_sf(chi2, dof) : 1.0;
   std::ostringstream c;
+  const int dof_final = n - rep.final_model.k;
+  const double chi2_final = rep.final_model.z_rms * rep.final_model.z_rms * n;
+  const double p_final = dof_final > 0 ? chi_square_sf(chi2_final, dof_final) : 1.0;
   if (added) {
     const auto& s = *std::find_if(rep.terms.begin(), rep.terms.end(), [](const TermScore& t) { return t.added; });
-    rep.verdict = "term_added";
+    rep.verdict = p_final >= 0.01 ? "term_added" : "partly_explained";
     c << "Added " << s.term << " = " << fmt(s.value) << " (95 % profile interval " << fmt(s.lo) << " .. " << fmt(s.hi)
       << ", off value " << fmt(s.off) << " excluded): LR " << fmt(s.lr) << ", bootstrap p over the " << terms.size()
       << " candidates " << fmt(rep.p_family) << ". Fitted z-RMS " << fmt(rep.base.z_rms) << " -> "
-      << fmt(rep.final_model.z_rms) << ".";
+      << fmt(rep.final_model.z_rms) << "."
+      << (p_final >= 0.01 ? ""
+                          : " The residual is still too large for the uncertainties (chi2 " + fmt(chi2_final) + " on " +
+                                std::to_string(dof_final) + " dof): partly explained.")
+      << (s.note.empty() ? "" : " The term sits " + s.note + ".");
   } else if (p_fit >= 0.01) {
     rep.verdict = "base_sufficient";
     c << "The base model suffices: its residual is consistent with the uncertainties (chi2 " << fmt(chi2) << " on "

@@ -90,6 +90,12 @@ Dataset dataset(double hidden_mu_r, std::uint64_t seed, bool sigmoid = false, do
   return ds;
 }
 
+bool any_added(const EmulatorLoopReport& r) {
+  for (const auto& t : r.terms)
+    if (t.added) return true;
+  return false;
+}
+
 TEST(EmulatorLoop, HiddenRollingResistanceIsNamedAndNothingHiddenAddsNothing) {
   EmulatorLoopOptions o;
   o.bootstrap = 49;
@@ -102,13 +108,13 @@ TEST(EmulatorLoop, HiddenRollingResistanceIsNamedAndNothingHiddenAddsNothing) {
     o.seed = 1 + static_cast<std::uint64_t>(t);
     auto hidden = run_emulator_loop(dataset(0.2, 100 + t), emulator(), o);
     ASSERT_TRUE(hidden.ok()) << hidden.error().to_string();
-    if (hidden->verdict == "term_added") {
+    if (any_added(*hidden)) {
       ++named;
       mu_sum += hidden->terms[0].value;
     }
     auto null = run_emulator_loop(dataset(0.0, 500 + t), emulator(), o);
     ASSERT_TRUE(null.ok());
-    false_added += null->verdict == "term_added";
+    false_added += any_added(*null);
     base_ok += null->verdict == "base_sufficient";
   }
   std::printf("hidden mu_r = 0.2 named in %d of %d datasets (mean mu_r %.3f); nothing hidden: a term added in %d, "
@@ -134,10 +140,10 @@ TEST(EmulatorLoop, OutsideTheModelClass) {
     o.seed = 1 + static_cast<std::uint64_t>(t);
     auto sig = run_emulator_loop(dataset(0.0, 900 + t, true), emulator(), o);
     ASSERT_TRUE(sig.ok());
-    sigmoid_added += sig->verdict == "term_added";
+    sigmoid_added += any_added(*sig);
     auto other = run_emulator_loop(dataset(0.0, 1300 + t, false, 0.7), emulator(), o);
     ASSERT_TRUE(other.ok());
-    other_added += other->verdict == "term_added";
+    other_added += any_added(*other);
     other_unexplained += other->verdict == "unexplained";
   }
   std::printf("sigmoid adhesion map, nothing hidden: a term added in %d of %d; feeders at 0.7x (no candidate): "

@@ -81,7 +81,9 @@ struct EmulatorLoopReport {
   double critical_lr = kNan;              // the bootstrap (1 - significance) quantile
   double false_positive_rate = kNan;      // measured on power_datasets null datasets
   std::vector<CrossPrediction> cross;
-  std::string verdict;                    // "term_added", "base_sufficient", "unexplained"
+  // "term_added" (and the residual consistent with the uncertainties), "partly_explained"
+  // (a term added, the residual still too large), "base_sufficient", "unexplained".
+  std::string verdict;
   std::string conclusion;
   double wall_s = 0;
   nlohmann::json to_json() const;
