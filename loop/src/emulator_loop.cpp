@@ -284,6 +284,12 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
                             std::to_string(used_levels + 1) + ")");
     terms.clear();
   }
+  // The coarse-graining law of adhesion, (d_model / d_ref)^p with p between area (2) and
+  // volume (3), only rescales the adhesion at one model size: the free adhesion of each
+  // level absorbs it, so it cannot be a candidate of an emulator of one preset.
+  rep.preflight.push_back("the adhesion scaling exponent (area 2 .. volume 3, the Bond number's law) is not testable "
+                          "here: at one model size (preset " + data.preset + ") it rescales the adhesion, which the "
+                          "base model fits freely per level; it needs emulators at two sizes or a given adhesion map");
   rep.preflight.push_back("smallest attainable p of the bootstrap test: 1/(B+1) = " + fmt(1.0 / (o.bootstrap + 1)) +
                           (1.0 / (o.bootstrap + 1) >= o.significance ? " >= the significance level: raise --bootstrap"
                                                                       : " (below the level " + fmt(o.significance) + ")"));
