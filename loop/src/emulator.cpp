@@ -57,6 +57,19 @@ double median(std::vector<double> v) {
 
 }  // namespace
 
+double emulator_base_value(const std::string& param) {
+  if (param == "friction_pp") return 0.36;
+  if (param == "rps") return 0.8;
+  return 0.0;
+}
+
+Experiment experiment_of(const Measurement& m) {
+  const auto* info = find_observable(m.observable);
+  if (info == nullptr) return Experiment::kNone;
+  if (info->experiment == Experiment::kShortFeeder && m.feeder == "long") return Experiment::kLongFeeder;
+  return info->experiment;
+}
+
 std::vector<EmulatorInput> default_emulator_inputs() {
   return {
       {"adhesion_force", true, 1e-8, 3e-5, "N", false,
@@ -413,7 +426,6 @@ EmulatorSimulator::EmulatorSimulator(Emulator emulator) : em_(std::move(emulator
 std::string EmulatorSimulator::name() const { return "emulator " + em_.data().name; }
 
 Result<std::vector<SimOutcome>> EmulatorSimulator::evaluate(const SimRequest& request) {
-  static const ParamMap kBase = {{"rolling_friction", 0.0}, {"friction_pp", 0.36}, {"size_spread", 0.0}, {"rps", 0.8}};
   const auto& data = em_.data();
   const double reps = std::max<double>(1.0, static_cast<double>(request.seeds.size()));
   std::vector<SimOutcome> out;
@@ -427,10 +439,8 @@ Result<std::vector<SimOutcome>> EmulatorSimulator::evaluate(const SimRequest& re
         at[in.param] = f->second;
       } else if (in.param == "wall_adhesion_force" && point.params.count("adhesion_force")) {
         at[in.param] = point.params.at("adhesion_force");  // unset: equal to the particles'
-      } else if (auto b = kBase.find(in.param); b != kBase.end()) {
-        at[in.param] = b->second;
       } else {
-        return invalid_argument("point." + in.param, "the loop gives no " + in.param + " and it has no base value");
+        at[in.param] = emulator_base_value(in.param);
       }
     }
     for (const auto& [k, v] : point.params) {

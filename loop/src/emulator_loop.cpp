@@ -16,20 +16,13 @@ constexpr double kProfile95 = 3.84;  // chi-square(1) 95 % point: the profile in
 constexpr int kCoarse = 9;           // grid points before the golden-section refinement
 constexpr int kGolden = 14;
 
-// Base values of the inputs the base model does not fit (the seed's model).
-double base_value(const std::string& param) {
-  if (param == "friction_pp") return 0.36;
-  if (param == "rps") return 0.8;
-  return 0.0;  // rolling_friction, size_spread; wall_adhesion_force: a log10 ratio of 0
-}
-
 // A term's size for the power calculation: what a lab would call a clear effect.
 double power_size(const EmulatorInput& in) {
   if (in.param == "rolling_friction") return 0.2;
   if (in.param == "wall_adhesion_force") return std::log10(3.0);
   if (in.param == "friction_pp") return 0.55;
   if (in.param == "size_spread") return 0.1;
-  return base_value(in.param) + 0.5 * (in.hi - base_value(in.param));
+  return emulator_base_value(in.param) + 0.5 * (in.hi - emulator_base_value(in.param));
 }
 
 // The emulator's inputs for a model at one point: adhesion 10^log_f, the term (if any) at
@@ -47,7 +40,7 @@ ParamMap model_inputs(const EmulatorData& data, const std::vector<EmulatorInput>
       at[in.param] = std::clamp(f * std::pow(10.0, ratio), in.lo, in.hi);
     } else if (in.param == term) at[in.param] = phi;
     else if (auto it = data.fixed_params.find(in.param); it != data.fixed_params.end()) at[in.param] = it->second;
-    else at[in.param] = base_value(in.param);
+    else at[in.param] = emulator_base_value(in.param);
   }
   return at;
 }
@@ -213,13 +206,8 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
   std::vector<RowPrediction> row_info;
   for (size_t i = 0; i < ds.rows.size(); ++i) {
     const auto& m = ds.rows[i];
-    Experiment e = Experiment::kNone;
-    std::string name = m.observable;
-    if (m.observable == "repose_angle_deg" || m.observable == "porosity" || m.observable == "bulk_density_kg_m3")
-      e = Experiment::kRepose;
-    else if (m.observable == "alpha_short") e = Experiment::kShortFeeder;
-    else if (m.observable == "alpha_long") e = Experiment::kLongFeeder;
-    else if (m.observable == "feed_rate_g_s") e = m.feeder == "long" ? Experiment::kLongFeeder : Experiment::kShortFeeder;
+    const Experiment e = experiment_of(m);
+    const std::string& name = m.observable;
     const ObservableEmulator* oe = e == Experiment::kNone ? nullptr : em.find(e, name);
     if (!oe) {
       rep.not_predicted.push_back("row " + std::to_string(m.row) + ": " + m.observable + " at " + fmt(m.moisture_pct) +
@@ -256,7 +244,7 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
       continue;
     Term t;
     t.param = in.param;
-    t.off = base_value(in.param);
+    t.off = emulator_base_value(in.param);
     if (in.param == "wall_adhesion_force") {
       t.lo = -2, t.hi = 2;  // log10 of wall / particle adhesion
     } else {
@@ -604,12 +592,7 @@ Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& rep, const E
   };
   std::vector<Want> wants;
   for (const auto& m : ds.rows) {
-    Experiment e = Experiment::kNone;
-    if (m.observable == "repose_angle_deg" || m.observable == "porosity" || m.observable == "bulk_density_kg_m3")
-      e = Experiment::kRepose;
-    else if (m.observable == "alpha_short") e = Experiment::kShortFeeder;
-    else if (m.observable == "alpha_long") e = Experiment::kLongFeeder;
-    else if (m.observable == "feed_rate_g_s") e = m.feeder == "long" ? Experiment::kLongFeeder : Experiment::kShortFeeder;
+    const Experiment e = experiment_of(m);
     if (e == Experiment::kNone) continue;
     const int level = static_cast<int>(std::lower_bound(fit.levels.begin(), fit.levels.end(), m.moisture_pct) -
                                        fit.levels.begin());

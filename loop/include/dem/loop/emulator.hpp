@@ -41,6 +41,14 @@ struct EmulatorInput {
 // own value (log, same range), particle-particle friction 0.2..0.8, and the feeders'
 // speed over the lab's 0.4..0.82 rev/s.
 std::vector<EmulatorInput> default_emulator_inputs();
+// The base model's value of an input it does not fit (the seed's model): friction_pp
+// 0.36, rps 0.8, every other input 0 (rolling resistance, size spread; for wall adhesion
+// a log10 ratio of 0 to the particles').
+double emulator_base_value(const std::string& param);
+
+// The experiment that predicts a measured row (its feeder for feed_rate_g_s), kNone if none.
+Experiment experiment_of(const Measurement& m);
+
 // Looks inputs up by param name among the defaults; an unknown name is an error naming it.
 Result<std::vector<EmulatorInput>> emulator_inputs(const std::vector<std::string>& params);
 
