@@ -32,6 +32,7 @@ find_package(GTest CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(Threads REQUIRED)
+find_package(OpenSSL REQUIRED)  # SHA-256 of spec hashes and tokens
 
 # Code version recorded with every result: the header dem/code_version.h, regenerated
 # from git at every build (cmake/code_version.cmake says why). Targets that record the

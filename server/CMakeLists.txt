@@ -32,7 +32,8 @@ target_link_libraries(dem_server
   PUBLIC dem_service_common dem_proto gRPC::grpc++ Eigen3::Eigen CLI11::CLI11
   # dem_loop: the measurement format's parser and checks, shared with demctl;
   # dem_core: the line fits behind FitAlpha (core/analysis).
-  PRIVATE dem_core dem_loop gRPC::grpc++_reflection SQLite::SQLite3 nlohmann_json::nlohmann_json Threads::Threads)
+  PRIVATE dem_core dem_loop gRPC::grpc++_reflection SQLite::SQLite3 nlohmann_json::nlohmann_json Threads::Threads
+          OpenSSL::Crypto)
 
 # The production executor: dem::jobs when the core's jobs library exists, otherwise a
 # stand-in that refuses work, so the service builds and its tests run before the core.

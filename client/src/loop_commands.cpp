@@ -83,9 +83,9 @@ loop::Dataset to_loop_dataset(const v1::Dataset& d) {
 
 int import_dataset(Connection& c, const std::string& path, const std::string& name, const std::string& source,
                    const std::string& owner) {
-  bool ok = false;
-  const std::string text = loop::read_text_file(path, ok);
-  if (!ok) return std::cerr << "demctl: cannot read " << path << "\n", kExitUsage;
+  auto read = loop::read_dataset_file(path);
+  if (!read.ok()) return std::cerr << "demctl: " << read.error().to_string() << "; nothing imported\n", kExitUsage;
+  const std::string& text = *read;
   // Checked here first, so a bad file is refused without a round trip; the server checks
   // again with the same parser (it trusts no client).
   if (auto parsed = loop::parse_dataset_csv(text, name); !parsed.ok()) {

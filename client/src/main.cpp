@@ -20,12 +20,15 @@
 #include "loop_commands.hpp"
 #include "recheck.hpp"
 #include "emulator_commands.hpp"
+#include "cli_checks.hpp"
 #include "output.hpp"
 
 namespace {
 
 namespace v1 = dem::v1;
 using dem::client::Format;
+using dem::client::non_empty;
+using dem::client::unsigned_digits;
 using nlohmann::json;
 
 constexpr int kExitOk = 0;
@@ -317,9 +320,9 @@ int main(int argc, char** argv) {
   SpecOpts so;
   auto add_spec_opts = [&](CLI::App* sub) {
     sub->add_option("kind", so.kind, "repose, short_feeder or long_feeder")->required()->check(CLI::IsMember(kinds));
-    sub->add_option("--preset", so.preset, "paper, quick or test (server default: quick)");
+    sub->add_option("--preset", so.preset, "paper, quick or test (server default: quick)")->check(non_empty());
     sub->add_option("--set", so.sets, "key=value for a Params field of spec.proto (repeatable)");
-    sub->add_option("--seed", so.seed, "random seed");
+    sub->add_option("--seed", so.seed, "random seed")->check(unsigned_digits());
     sub->add_option("--tag", so.tag, "free text for the lab");
     sub->add_option("--owner", so.owner, "who submits (default: $USER)");
     sub->add_option("--priority", so.priority, "higher runs first, -100..100")->check(CLI::Range(-100, 100));
@@ -463,7 +466,10 @@ int main(int argc, char** argv) {
   emu_build->add_option("--points", emu_opt.points, "Halton points (a larger design extends a smaller one)")
       ->check(CLI::Range(1, 4096))
       ->capture_default_str();
-  emu_build->add_option("--seeds", emu_opt.seeds, "replicate seeds of every point")->delimiter(',')->capture_default_str();
+  emu_build->add_option("--seeds", emu_opt.seeds, "replicate seeds of every point")
+      ->delimiter(',')
+      ->check(unsigned_digits())
+      ->capture_default_str();
   emu_build->add_option("--set", emu_opt.sets, "key=value: a Params field fixed in every run (repeatable)");
   emu_build->add_option("--owner", emu_opt.owner, "who submits (default: $USER)");
   emu_build->add_option("--priority", emu_opt.priority, "of the runs, -100..100")->check(CLI::Range(-100, 100));

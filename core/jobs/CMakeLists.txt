@@ -3,7 +3,7 @@
 # implementation of each that demrun, demd and demctl share (no physics needed).
 add_library(dem_params STATIC src/params_text.cpp src/sha256.cpp)
 target_include_directories(dem_params PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include ${CMAKE_SOURCE_DIR}/core/include)
-target_link_libraries(dem_params PUBLIC dem_proto Eigen3::Eigen)
+target_link_libraries(dem_params PUBLIC dem_proto Eigen3::Eigen PRIVATE OpenSSL::Crypto)
 
 add_library(dem_jobs STATIC
   src/feeder.cpp

@@ -5,9 +5,13 @@
 #include <cctype>
 #include <charconv>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <map>
+#include <cstdio>
 #include <sstream>
+
+#include "dem/text.hpp"
 
 namespace dem::loop {
 
@@ -166,7 +170,18 @@ std::vector<std::pair<int, std::string>> csv_records(std::string_view text) {
 }
 
 Result<Dataset> parse_dataset_csv(std::string_view text, std::string name) {
-  if (text.size() >= 3 && static_cast<unsigned char>(text[0]) == 0xEF) text.remove_prefix(3);  // UTF-8 BOM
+  if (text.substr(0, 3) == "\xEF\xBB\xBF") text.remove_prefix(3);  // UTF-8 byte order mark
+  if (const auto bad = dem::text::first_invalid_utf8(text)) {
+    const std::string_view before = text.substr(0, *bad);
+    const auto line = 1 + std::count(before.begin(), before.end(), '\n');
+    const auto line_start = before.rfind('\n');
+    const std::size_t column = *bad - (line_start == std::string_view::npos ? 0 : line_start + 1) + 1;
+    char byte[8];
+    std::snprintf(byte, sizeof byte, "0x%02X", static_cast<unsigned char>(text[*bad]));
+    return invalid_argument("row " + std::to_string(line),
+                            "is not UTF-8 text (byte " + std::string(byte) + " at byte " + std::to_string(column) +
+                                " of the line); save the file as UTF-8 (CSV UTF-8 in a spreadsheet)");
+  }
   auto records = csv_records(text);
   // Blank lines carry nothing; they are skipped rather than refused.
   std::erase_if(records, [](const auto& r) { return trim(r.second).empty(); });
@@ -247,6 +262,9 @@ Result<Dataset> parse_dataset_csv(std::string_view text, std::string name) {
     }
     m.source = get("source");
     m.note = get("note");
+    // Free text is shown in reports and terminals: nothing in it may act on them.
+    if (dem::text::first_unprintable(m.source, true)) return bad("source", "holds a control character");
+    if (dem::text::first_unprintable(m.note, true)) return bad("note", "holds a control character");
     ds.rows.push_back(std::move(m));
   }
   if (ds.rows.empty()) return invalid_argument("row 2", "the file has a header but no rows");
@@ -262,10 +280,23 @@ std::string read_text_file(const std::string& path, bool& ok) {
   return ss.str();
 }
 
-Result<Dataset> load_dataset(const std::string& path) {
+Result<std::string> read_dataset_file(const std::string& path) {
+  std::error_code ec;
+  const auto size = std::filesystem::file_size(path, ec);
+  if (ec) return Error{Error::Code::kIo, path, "cannot read the file: " + ec.message()};
+  if (size > kMaxDatasetFileBytes)
+    return invalid_argument(path, "the file has " + std::to_string(size) + " bytes; a dataset is at most 2 MiB (" +
+                                      std::to_string(kMaxDatasetFileBytes) + " bytes)");
   bool ok = false;
   std::string text = read_text_file(path, ok);
   if (!ok) return Error{Error::Code::kIo, path, "cannot read the file"};
+  return text;
+}
+
+Result<Dataset> load_dataset(const std::string& path) {
+  auto read = read_dataset_file(path);
+  if (!read.ok()) return read.error();
+  std::string text = std::move(*read);
   std::string name = path;
   if (auto s = name.find_last_of('/'); s != std::string::npos) name = name.substr(s + 1);
   if (auto d = name.rfind(".csv"); d != std::string::npos) name = name.substr(0, d);

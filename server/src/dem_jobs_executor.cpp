@@ -10,6 +10,9 @@ class DemJobsExecutor final : public JobExecutor {
   Result<v1::JobResult> run(const v1::JobSpec& resolved, const jobs::RunControl& control) override {
     return jobs::run_job(resolved, control);
   }
+  Result<jobs::CostEstimate> estimate_cost(const v1::JobSpec& resolved) override {
+    return jobs::estimate_cost(resolved);
+  }
   std::string spec_hash(const v1::JobSpec& resolved) override { return jobs::spec_hash(resolved); }
   std::string code_version() override { return jobs::code_version(); }
   std::string physics_version() override { return jobs::physics_version(); }

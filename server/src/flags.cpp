@@ -23,6 +23,10 @@ void add_server_flags(CLI::App& app, ServerConfig& c) {
   app.add_option("--max-particles", c.max_particles, "largest particle count a job may ask for")
       ->check(CLI::Range(int64_t{1}, int64_t{1000000000}))
       ->capture_default_str();
+  app.add_option("--max-job-particle-steps", c.max_job_particle_steps,
+                 "most compute one job may ask for: particles x time steps of its longest possible run")
+      ->check(CLI::Range(1e3, 1e18))
+      ->capture_default_str();
   app.add_option("--checkpoint-dir", c.checkpoint_dir, "checkpoint files (default: <db>.checkpoints)");
   app.add_option("--checkpoint-interval", c.checkpoint_interval_s, "wall seconds between checkpoints")
       ->check(CLI::PositiveNumber)
@@ -63,7 +67,9 @@ void add_server_flags(CLI::App& app, ServerConfig& c) {
   app.add_flag("--plaintext", c.plaintext, "serve without TLS (logged as a warning)");
   app.add_flag("--no-auth", c.no_auth, "accept calls without a token; every caller is admin (logged as a warning)");
   app.add_flag_callback(
-      "--insecure", [&c] { c.plaintext = c.no_auth = true; }, "--plaintext and --no-auth (tests, a laptop)");
+      "--insecure", [&c] { c.plaintext = c.no_auth = true; }, "--plaintext and --no-auth (tests, a laptop; loopback only)");
+  app.add_flag("--allow-plaintext-network", c.allow_plaintext_network,
+               "--plaintext on a non-loopback --listen (a trusted network behind a TLS proxy); --no-auth never is");
 
   // Per-user bounds.
   app.add_option("--user-max-active", c.user_max_active, "queued + running jobs per user (0 = no limit)")

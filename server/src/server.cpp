@@ -51,7 +51,52 @@ Expected<std::string> read_pem(const std::string& path, const char* flag) {
   return ss.str();
 }
 
+// Undoes what a start that failed half-way created: a directory or database file that did
+// not exist before the start is removed again, so a failed start leaves nothing behind.
+class CreatedOnFailure {
+ public:
+  void note_if_missing(const std::string& path) {
+    std::error_code ec;
+    if (!path.empty() && !std::filesystem::exists(path, ec)) created_.push_back(path);
+  }
+  void keep() { created_.clear(); }
+  ~CreatedOnFailure() {
+    for (auto it = created_.rbegin(); it != created_.rend(); ++it) {
+      std::error_code ec;
+      for (const char* suffix : {"", "-wal", "-shm", "-journal"}) {
+        const std::string p = *it + suffix;
+        if (std::filesystem::is_directory(p, ec)) {
+          std::filesystem::remove(p, ec);  // only when empty: never someone's files
+        } else {
+          std::filesystem::remove(p, ec);
+        }
+      }
+    }
+  }
+
+ private:
+  std::vector<std::string> created_;
+};
+
 }  // namespace
+
+bool is_loopback_listen_address(const std::string& listen) {
+  if (listen.rfind("unix:", 0) == 0) return true;
+  std::string host = listen;
+  if (!host.empty() && host.front() == '[') {
+    const auto close = host.find(']');
+    if (close == std::string::npos) return false;
+    host = host.substr(1, close - 1);
+  } else if (const auto colon = host.rfind(':'); colon != std::string::npos) {
+    host = host.substr(0, colon);
+  }
+  if (host == "localhost" || host == "::1" || host == "ip6-localhost") return true;
+  // 127.0.0.0/8, written as four decimal parts.
+  unsigned a = 0, b = 0, c = 0, d = 0;
+  char tail = 0;
+  return std::sscanf(host.c_str(), "%u.%u.%u.%u%c", &a, &b, &c, &d, &tail) == 4 && a == 127 && b < 256 && c < 256 &&
+         d < 256;
+}
 
 Expected<TlsFiles> read_tls_files(const ServerConfig& c) {
   TlsFiles f;
@@ -95,15 +140,10 @@ int DemServer::port() const { return impl_->port; }
 
 Expected<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config,
                                                       std::unique_ptr<JobExecutor> executor) {
+  CreatedOnFailure created;  // declared first: it runs after the store has closed
   auto impl = std::make_unique<Impl>();
   impl->config = config;
   if (impl->config.checkpoint_dir.empty()) impl->config.checkpoint_dir = config.db_path + ".checkpoints";
-  std::error_code ec;
-  std::filesystem::create_directories(impl->config.checkpoint_dir, ec);
-  if (ec) {
-    return ServiceError{ServiceError::Code::kFailedPrecondition, "checkpoint_dir",
-                        "cannot create " + impl->config.checkpoint_dir + ": " + ec.message()};
-  }
   // Transport first: refuse to start half-configured before touching anything.
   auto tls = read_tls_files(config);
   if (!tls.ok()) return tls.error();
@@ -111,10 +151,34 @@ Expected<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config
     return ServiceError{ServiceError::Code::kFailedPrecondition, "tls_cert",
                         "no TLS certificate: give --tls-cert and --tls-key, or --plaintext to serve without TLS"};
   }
+  // Without tokens every caller is admin, and without TLS tokens cross the wire in clear
+  // text: neither is allowed where other machines can reach the port.
+  if (!is_loopback_listen_address(config.listen)) {
+    if (config.no_auth) {
+      return ServiceError{ServiceError::Code::kFailedPrecondition, "listen",
+                          "--no-auth (or --insecure) would make everyone who can reach " + config.listen +
+                              " an admin; it is allowed only on a loopback address (127.0.0.1, [::1], localhost)"};
+    }
+    if (tls->cert.empty() && !config.allow_plaintext_network) {
+      return ServiceError{ServiceError::Code::kFailedPrecondition, "listen",
+                          "--plaintext on " + config.listen +
+                              " sends tokens in clear text over the network; use TLS (--tls-cert, --tls-key), a "
+                              "loopback address, or --allow-plaintext-network behind a TLS-terminating proxy"};
+    }
+  }
+  created.note_if_missing(impl->config.checkpoint_dir);
+  created.note_if_missing(config.db_path);
+  std::error_code ec;
+  std::filesystem::create_directories(impl->config.checkpoint_dir, ec);
+  if (ec) {
+    return ServiceError{ServiceError::Code::kFailedPrecondition, "checkpoint_dir",
+                        "cannot create " + impl->config.checkpoint_dir + ": " + ec.message()};
+  }
   if (config.executor == "slurm") {
     if (impl->config.slurm.work_dir.empty()) impl->config.slurm.work_dir = config.db_path + ".slurm";
     if (impl->config.slurm.demrun.empty()) impl->config.slurm.demrun = default_demrun();
     impl->config.slurm.work_dir = std::filesystem::absolute(impl->config.slurm.work_dir).string();
+    created.note_if_missing(impl->config.slurm.work_dir);
     std::filesystem::create_directories(impl->config.slurm.work_dir, ec);
     if (ec) {
       return ServiceError{ServiceError::Code::kFailedPrecondition, "slurm_work_dir",
@@ -200,6 +264,7 @@ Expected<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config
   if (!impl->server || impl->port == 0) {
     return ServiceError{ServiceError::Code::kFailedPrecondition, "listen", "cannot listen on " + config.listen};
   }
+  created.keep();
   impl->pool->start();
   if (tls->cert.empty()) {
     log_line("WARNING: serving WITHOUT TLS (--plaintext): tokens, specs and results cross the network in "

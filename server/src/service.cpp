@@ -12,6 +12,7 @@
 #include "dem/server/sweep.hpp"
 #include "dem/loop/dataset.hpp"
 #include "dem/loop/emulator.hpp"
+#include "dem/text.hpp"
 #include "sha256.hpp"
 
 namespace dem::server {
@@ -23,7 +24,7 @@ constexpr size_t kMaxTagLength = 256;
 constexpr double kDefaultSignificance = 0.05;
 constexpr const char* kAnonymous = "anonymous";
 constexpr size_t kMaxDatasetName = 128;
-constexpr size_t kMaxDatasetBytes = 2u << 20;
+constexpr size_t kMaxDatasetBytes = loop::kMaxDatasetFileBytes;
 constexpr size_t kMaxEmulatorBytes = 3u << 20;  // under gRPC's 4 MiB message limit
 constexpr size_t kMaxDatasetRows = 100000;
 constexpr size_t kMaxSourceLength = 1024;
@@ -41,11 +42,8 @@ Outcome assign(Expected<T> e, Msg& out) {
   return {};
 }
 
-bool printable(const std::string& s) {
-  for (unsigned char c : s)
-    if (c < 0x20 || c == 0x7f) return false;
-  return true;
-}
+// Valid UTF-8 without controls or bidirectional overrides (dem/text.hpp).
+bool printable(const std::string& s) { return dem::text::is_printable(s); }
 
 // Streams a job's snapshots: the current one first, then each change; the newest
 // snapshot replaces an unsent one, so a slow reader never holds a queue.
@@ -149,6 +147,33 @@ ServiceError denied(std::string field, std::string message) {
 
 }  // namespace
 
+// An error message as it may go on the wire: gRPC carries it in a header (8 KiB for all of
+// them), and it may echo what the caller sent. Control characters and bytes that are not
+// UTF-8 are written as \xNN, and past kMaxErrorMessageBytes the rest is cut and counted.
+constexpr size_t kMaxErrorMessageBytes = 1024;
+std::string wire_message(const std::string& text) {
+  std::string out;
+  size_t i = 0;
+  while (i < text.size() && out.size() < kMaxErrorMessageBytes) {
+    const auto c = static_cast<unsigned char>(text[i]);
+    size_t len = c < 0x80 ? 1 : (c >> 5) == 0x6 ? 2 : (c >> 4) == 0xE ? 3 : (c >> 3) == 0x1E ? 4 : 0;
+    bool valid = len > 0 && i + len <= text.size();
+    for (size_t k = 1; valid && k < len; ++k) valid = (static_cast<unsigned char>(text[i + k]) & 0xC0) == 0x80;
+    if (valid && len == 1 && (c < 0x20 || c == 0x7F)) valid = false;
+    if (valid) {
+      out.append(text, i, len);
+      i += len;
+    } else {
+      char esc[8];
+      std::snprintf(esc, sizeof esc, "\\x%02X", c);
+      out += esc;
+      ++i;
+    }
+  }
+  if (i < text.size()) out += " ... (" + std::to_string(text.size() - i) + " more bytes cut)";
+  return out;
+}
+
 grpc::Status to_grpc(const ServiceError& e) {
   using C = ServiceError::Code;
   grpc::StatusCode code = grpc::StatusCode::INTERNAL;
@@ -164,7 +189,7 @@ grpc::Status to_grpc(const ServiceError& e) {
     case C::kPermissionDenied: code = grpc::StatusCode::PERMISSION_DENIED; break;
     case C::kAlreadyExists: code = grpc::StatusCode::ALREADY_EXISTS; break;
   }
-  return grpc::Status(code, e.to_string());
+  return grpc::Status(code, wire_message(e.to_string()));
 }
 
 ServiceError from_core(const Error& e) {
@@ -243,26 +268,6 @@ Outcome DemServiceImpl::check_common(int priority, const std::string& owner, con
   return {};
 }
 
-namespace {
-constexpr double kPi4 = 0.78539816339744831;  // π/4
-constexpr double kPi6 = 0.52359877559829887;  // π/6
-// Upper bound on the particles a resolved job can hold, so that a request cannot exhaust
-// the server's memory: a repose job pours at most max_particles; a feeder holds at most
-// its barrel annulus (hopper to outlet) and its hopper filled at random close packing
-// (solid fraction 0.64) with spheres of particle_diameter.
-constexpr double kRandomClosePacking = 0.64;
-double estimated_particles(const v1::JobSpec& resolved) {
-  const auto& p = resolved.params();
-  if (resolved.kind() == v1::REPOSE) return double(p.max_particles());
-  const double d = p.particle_diameter();
-  if (!(d > 0)) return 0;
-  const double annulus = kPi4 * (p.barrel_diameter() * p.barrel_diameter() - p.shaft_diameter() * p.shaft_diameter());
-  const double volume = annulus * (p.hopper_length() + p.feeder_length()) +
-                        p.hopper_length() * p.hopper_width() * (p.hopper_height() + p.barrel_diameter());
-  return kRandomClosePacking * volume / (kPi6 * d * d * d);
-}
-}  // namespace
-
 Expected<NewJob> DemServiceImpl::prepare(const v1::JobSpec& spec, const std::string& field_prefix) {
   if (!v1::JobKind_IsValid(spec.kind()) || spec.kind() == v1::JOB_KIND_UNSPECIFIED) {
     return invalid(field_prefix + "kind", "unknown job kind " + std::to_string(spec.kind()) +
@@ -276,22 +281,33 @@ Expected<NewJob> DemServiceImpl::prepare(const v1::JobSpec& spec, const std::str
                                                " particles; this server allows at most " +
                                                std::to_string(config_.max_particles));
   }
-  if (resolved->kind() != v1::REPOSE) {
-    const double n = estimated_particles(*resolved);
-    if (n > double(config_.max_particles)) {
-      char msg[256];
-      std::snprintf(msg, sizeof msg,
-                    "particles of %.3g m fill this feeder with up to %.3g particles (barrel and hopper at "
-                    "random close packing); this server allows at most %lld: use larger particles",
-                    resolved->params().particle_diameter(), n, (long long)config_.max_particles);
-      return invalid("params.particle_diameter", msg);
-    }
+  // Bounded before the job can hold a worker: memory (particles) and compute (steps).
+  auto cost = executor_.estimate_cost(*resolved);
+  if (!cost.ok()) return from_core(cost.error());
+  if (resolved->kind() != v1::REPOSE && cost->particles > double(config_.max_particles)) {
+    char msg[256];
+    std::snprintf(msg, sizeof msg,
+                  "particles of %.3g m fill this feeder with up to %.3g particles (barrel and hopper at "
+                  "random close packing); this server allows at most %lld: use larger particles",
+                  resolved->params().particle_diameter(), cost->particles, (long long)config_.max_particles);
+    return invalid("params.particle_diameter", msg);
+  }
+  if (!(cost->particle_steps <= config_.max_job_particle_steps)) {
+    char msg[320];
+    std::snprintf(msg, sizeof msg,
+                  "the job may take up to %.3g particle-steps (%.3g particles x %.3g time steps; dt_fraction %g, "
+                  "sim_time %g s); this server allows at most %.3g per job: raise dt_fraction or shorten sim_time",
+                  cost->particle_steps, cost->particles, cost->steps, p.dt_fraction(), p.sim_time(),
+                  config_.max_job_particle_steps);
+    // The usual culprit named: a tiny time step, else a long run.
+    return invalid(p.dt_fraction() < 0.01 ? "params.dt_fraction" : "params.sim_time", msg);
   }
   NewJob job;
   job.spec = spec;
   job.spec_hash = executor_.spec_hash(*resolved);
   job.code_version = executor_.code_version();
   job.physics_version = executor_.physics_version();
+  job.estimated_particle_steps = cost->particle_steps;
   job.resolved = std::move(*resolved);
   job.resolved.set_tag(spec.tag());
   return job;
@@ -635,7 +651,7 @@ grpc::ServerUnaryReactor* DemServiceImpl::WhoAmI(grpc::CallbackServerContext* ct
 grpc::ServerUnaryReactor* DemServiceImpl::DeleteJob(grpc::CallbackServerContext* ctx,
                                                     const v1::DeleteJobRequest* req, v1::DeleteJobResponse*) {
   DEM_AUTHORIZE(Rpc::kDeleteJob);
-  auto o = store_.delete_job(req->id());
+  auto o = store_.delete_job(req->id(), who->user);
   if (o.ok()) {
     log_line("job " + std::to_string(req->id()) + ": deleted by " + who->user);
     executor_.release(req->id());  // a FAILED cluster job's folder, kept for its logs until now

@@ -1,6 +1,8 @@
-// SHA-256 for token hashes and spec hashes: the jobs library's implementation (FIPS 180-4,
-// tested against the standard's vectors in tests/jobs), wrapped for the server.
+// SHA-256 for token hashes and spec hashes: the jobs library's (OpenSSL's EVP, tested
+// against the standard's vectors in tests/jobs), wrapped for the server.
 #include "sha256.hpp"
+
+#include <openssl/crypto.h>
 
 #include "dem/jobs/sha256.hpp"
 
@@ -15,11 +17,9 @@ std::array<uint8_t, 32> sha256(std::string_view data) {
 std::string sha256_hex(std::string_view data) { return dem::jobs::sha256_hex(data); }
 
 bool constant_time_equal(std::string_view a, std::string_view b) {
-  // No early exit: the time taken must not tell how much of a token hash matched.
-  if (a.size() != b.size()) return false;
-  unsigned char diff = 0;
-  for (size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
-  return diff == 0;
+  // OpenSSL's comparison has no early exit: the time taken does not tell how much of a
+  // token hash matched.
+  return a.size() == b.size() && CRYPTO_memcmp(a.data(), b.data(), a.size()) == 0;
 }
 
 }  // namespace dem::server

@@ -1,6 +1,5 @@
 #pragma once
-// SHA-256 (FIPS 180-4), for token hashes. Small and dependency-free: the service links
-// no crypto library of its own (gRPC's TLS lives inside gRPC).
+// SHA-256 (OpenSSL, through the jobs library) for token hashes, and a constant-time compare.
 #include <array>
 #include <cstdint>
 #include <string>

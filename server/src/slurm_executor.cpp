@@ -79,6 +79,9 @@ class SlurmExecutor final : public JobExecutor {
       : local_(std::move(local)), c_(std::move(config)) {}
 
   Result<v1::JobSpec> resolve(const v1::JobSpec& spec) override { return local_->resolve(spec); }
+  Result<jobs::CostEstimate> estimate_cost(const v1::JobSpec& resolved) override {
+    return local_->estimate_cost(resolved);
+  }
   std::string spec_hash(const v1::JobSpec& resolved) override { return local_->spec_hash(resolved); }
   std::string code_version() override { return local_->code_version(); }
   std::string physics_version() override { return local_->physics_version(); }

@@ -185,6 +185,27 @@ CREATE TABLE emulators (
   updated_unix_ms INTEGER NOT NULL
 );
 )sql",
+    // 6: a queued job's most possible compute (particles x steps, known before it runs),
+    // charged to its owner's budget while it waits; the whole provenance of a result
+    // (resumed, steps, dt, simulated time...), not only the columns of migration 1.
+    R"sql(
+ALTER TABLE jobs ADD COLUMN estimated_particle_steps REAL NOT NULL DEFAULT 0;
+ALTER TABLE provenance ADD COLUMN provenance_json TEXT NOT NULL DEFAULT '';
+-- job_events is the durable audit log: it outlives a deleted job, so it no longer
+-- references jobs (SQLite drops a foreign key only by rebuilding the table).
+CREATE TABLE job_events_v6 (
+  id INTEGER PRIMARY KEY,
+  job_id INTEGER NOT NULL,
+  at_unix_ms INTEGER NOT NULL,
+  state TEXT NOT NULL,
+  attempt INTEGER NOT NULL,
+  message TEXT NOT NULL DEFAULT ''
+);
+INSERT INTO job_events_v6 SELECT id, job_id, at_unix_ms, state, attempt, message FROM job_events;
+DROP TABLE job_events;
+ALTER TABLE job_events_v6 RENAME TO job_events;
+CREATE INDEX job_events_job ON job_events(job_id);
+)sql",
 };
 static_assert(std::size(kMigrations) == Store::kSchemaVersion);
 
@@ -302,9 +323,13 @@ Expected<v1::JobResult> load_result(sql::Db& db, int64_t job_id, v1::JobKind kin
   }
   Stmt pv(db,
           "SELECT spec_json, spec_hash, code_version, seed, preset, host, wall_seconds, particle_steps, "
-          "particle_steps_per_s, threads, notes_json FROM provenance WHERE job_id = ?");
+          "particle_steps_per_s, threads, notes_json, provenance_json FROM provenance WHERE job_id = ?");
   pv.bind(1, job_id);
-  if (pv.step()) {
+  const bool has_provenance = pv.step();
+  if (has_provenance && !pv.col_text(11).empty()) {
+    *r.mutable_provenance() = from_json<v1::Provenance>(pv.col_text(11));
+  } else if (has_provenance) {
+    // Stored before migration 6: the columns are all there is.
     auto* p = r.mutable_provenance();
     p->set_spec_json(pv.col_text(0));
     p->set_spec_hash(pv.col_text(1));
@@ -352,12 +377,12 @@ Outcome store_result(sql::Db& db, int64_t job_id, const v1::JobResult& r) {
   for (const auto& n : p.notes()) notes.push_back(n);
   Stmt pv(db,
           "INSERT INTO provenance(job_id, spec_json, spec_hash, code_version, seed, preset, host, "
-          "wall_seconds, particle_steps, particle_steps_per_s, threads, notes_json) "
-          "VALUES (?,?,?,?,?,?,?,?,?,?,?,?)");
+          "wall_seconds, particle_steps, particle_steps_per_s, threads, notes_json, provenance_json) "
+          "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?)");
   pv.bind(1, job_id).bind(2, p.spec_json()).bind(3, p.spec_hash()).bind(4, p.code_version());
   pv.bind(5, static_cast<int64_t>(p.seed())).bind(6, p.preset()).bind(7, p.host());
   pv.bind(8, p.wall_seconds()).bind(9, p.particle_steps()).bind(10, p.particle_steps_per_s());
-  pv.bind(11, p.threads()).bind(12, notes.dump());
+  pv.bind(11, p.threads()).bind(12, notes.dump()).bind(13, to_json(p));
   if (!pv.run()) return db_error(pv);
   return {};
 }
@@ -372,8 +397,8 @@ Outcome copy_result(sql::Db& db, int64_t to, int64_t from) {
   b.bind(1, to).bind(2, from);
   if (!b.run()) return db_error(b);
   Stmt c(db, "INSERT INTO provenance SELECT ?, spec_json, spec_hash, code_version, seed, preset, host, "
-             "wall_seconds, particle_steps, particle_steps_per_s, threads, notes_json FROM provenance "
-             "WHERE job_id = ?");
+             "wall_seconds, particle_steps, particle_steps_per_s, threads, notes_json, provenance_json "
+             "FROM provenance WHERE job_id = ?");
   c.bind(1, to).bind(2, from);
   if (!c.run()) return db_error(c);
   return {};
@@ -448,6 +473,22 @@ Expected<std::unique_ptr<Store>> Store::open(const std::string& path, std::strin
   // synchronous=NORMAL is durable against a killed process, which is what we test.
   for (const char* pragma : {"PRAGMA journal_mode=WAL", "PRAGMA synchronous=NORMAL", "PRAGMA foreign_keys=ON"}) {
     if (auto o = dbp->exec(pragma); !o.ok()) return o.error();
+  }
+  // A damaged file must not take writes that bury the damage: quick_check reads every
+  // page (seconds for a large database) and refuses to start on any complaint.
+  {
+    Stmt check(*dbp, "PRAGMA quick_check(5)");
+    std::string complaints;
+    while (check.step()) {
+      const std::string line = check.col_text(0);
+      if (line != "ok") complaints += (complaints.empty() ? "" : "; ") + line;
+    }
+    if (check.failed()) complaints = check.error();
+    if (!complaints.empty()) {
+      return ServiceError{ServiceError::Code::kFailedPrecondition, "db",
+                          path + " is damaged (" + complaints.substr(0, 400) +
+                              "); restore it from a backup (docs/operations.md) or start with a new file"};
+    }
   }
   std::unique_ptr<Store> store(new Store(std::move(dbp)));
   store->physics_version_ = std::move(physics_version);
@@ -531,8 +572,10 @@ Expected<SubmitOutcome> Store::submit(const std::optional<NewSweep>& sweep, cons
   Stmt ins(*db_,
            "INSERT INTO jobs(sweep_id, kind, state, priority, owner_id, tag, sweep_point_json, replicate, "
            "spec_json, resolved_spec_json, spec_hash, code_version, seed, rerun, cached_from_job_id, "
-           "created_unix_ms, finished_unix_ms, progress_fraction, physics_version) "
-           "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)");
+           "created_unix_ms, finished_unix_ms, progress_fraction, physics_version, estimated_particle_steps, id) "
+           "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,"
+           // A new id above every id the audit log has seen: a deleted job's id is never reused.
+           "1 + max(coalesce((SELECT max(id) FROM jobs), 0), coalesce((SELECT max(job_id) FROM job_events), 0)))");
   int64_t queued_new = 0;
   for (const auto& job : jobs) {
     std::optional<int64_t> cached_from;
@@ -554,6 +597,7 @@ Expected<SubmitOutcome> Store::submit(const std::optional<NewSweep>& sweep, cons
     ins.bind_opt(15, cached_from).bind(16, now);
     ins.bind_opt(17, cached_from ? std::optional<int64_t>(now) : std::nullopt);
     ins.bind(18, cached_from ? 1.0 : 0.0).bind(19, job.physics_version);
+    ins.bind(20, job.estimated_particle_steps);
     if (!ins.run()) return db_error(ins);
     const int64_t id = db_->last_insert_rowid();
     if (cached_from) {
@@ -604,12 +648,22 @@ Expected<SubmitOutcome> Store::submit(const std::optional<NewSweep>& sweep, cons
     used.bind(1, *owner).bind(2, options.budget_since_unix_ms);
     if (!used.step()) return db_error(used);
     const double steps = used.col_double(0);
-    if (steps >= options.user_particle_steps) {
-      char buf[160];
-      std::snprintf(buf, sizeof buf, "%.3g particle-steps in the last %s; the per-user budget is %.3g", steps,
-                    options.budget_window_text.c_str(), options.user_particle_steps);
-      return exhausted("budget", "user " + options.owner + " has used " + buf +
-                                     " (retry when older jobs leave the window, or ask an admin)");
+    // Jobs waiting or running (this request's among them) are charged their most possible
+    // cost now, so a burst of submissions cannot overrun the budget before any job ends.
+    Stmt active(*db_,
+                "SELECT coalesce(sum(estimated_particle_steps), 0) FROM jobs "
+                "WHERE owner_id = ? AND state IN ('QUEUED','RUNNING')");
+    active.bind(1, *owner);
+    if (!active.step()) return db_error(active);
+    const double committed = active.col_double(0);
+    if (steps + committed > options.user_particle_steps) {
+      char buf[320];
+      std::snprintf(buf, sizeof buf,
+                    "%.3g particle-steps done in the last %s and up to %.3g in jobs queued or running "
+                    "(this request's included); the per-user budget is %.3g",
+                    steps, options.budget_window_text.c_str(), committed, options.user_particle_steps);
+      return exhausted("budget", "user " + options.owner + " has " + buf +
+                                     " (retry when jobs finish or leave the window, or ask an admin)");
     }
   }
   if (auto o = tx.commit(); !o.ok()) return o.error();
@@ -935,7 +989,7 @@ Expected<std::string> Store::job_owner(int64_t id) {
   return not_found("id", "no job " + std::to_string(id));
 }
 
-Outcome Store::delete_job(int64_t id) {
+Outcome Store::delete_job(int64_t id, const std::string& by) {
   std::lock_guard lock(mutex_);
   Transaction tx(*db_);
   if (!tx.began()) return internal("database busy: " + db_->last_error());
@@ -956,12 +1010,14 @@ Outcome Store::delete_job(int64_t id) {
   // Jobs answered from this one keep their copied results; only the link goes.
   for (const char* q : {"UPDATE jobs SET cached_from_job_id = NULL WHERE cached_from_job_id = ?",
                         "DELETE FROM results WHERE job_id = ?", "DELETE FROM series WHERE job_id = ?",
-                        "DELETE FROM provenance WHERE job_id = ?", "DELETE FROM job_events WHERE job_id = ?",
-                        "DELETE FROM jobs WHERE id = ?"}) {
+                        "DELETE FROM provenance WHERE job_id = ?", "DELETE FROM jobs WHERE id = ?"}) {
     Stmt st(*db_, q);
     st.bind(1, id);
     if (!st.run()) return db_error(st);
   }
+  // The job's events stay, closed by who deleted it.
+  if (auto o = add_event(*db_, id, now_unix_ms(), "DELETED", 0, by.empty() ? "deleted" : "deleted by " + by); !o.ok())
+    return o.error();
   return tx.commit();
 }
 

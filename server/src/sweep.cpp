@@ -1,5 +1,6 @@
 #include "dem/server/sweep.hpp"
 
+#include <limits>
 #include <set>
 
 #include "dem/server/params_text.hpp"
@@ -52,6 +53,11 @@ Expected<std::vector<SweepMember>> expand_sweep(const v1::SubmitSweepRequest& re
     return invalid("replicates", "replicates must be 1.." + std::to_string(max_jobs) + ", got " +
                                      std::to_string(req.replicates()));
   }
+  // Replicate seeds are base, base + 1, ...: none may wrap past 2^64 - 1 to 0 (= no seed).
+  if (req.base().seed() > std::numeric_limits<uint64_t>::max() - static_cast<uint64_t>(replicates - 1))
+    return invalid("base.seed", "base seed " + std::to_string(req.base().seed()) + " with " +
+                                    std::to_string(replicates) + " replicates passes 2^64 - 1; use a seed below " +
+                                    std::to_string(std::numeric_limits<uint64_t>::max() - uint64_t(replicates - 1)));
   if (req.axes_size() > 0 && req.points_size() > 0)
     return invalid("points", "give axes (a cartesian product) or points (an explicit list), not both");
   if (req.points_size() > 0) return expand_points(req, replicates, max_jobs);

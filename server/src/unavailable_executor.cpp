@@ -14,6 +14,9 @@ class UnavailableExecutor final : public JobExecutor {
   Result<v1::JobResult> run(const v1::JobSpec&, const jobs::RunControl&) override {
     return Error{Error::Code::kFailedPrecondition, "", "this demd was built without dem_jobs"};
   }
+  Result<jobs::CostEstimate> estimate_cost(const v1::JobSpec&) override {
+    return Error{Error::Code::kFailedPrecondition, "", "this demd was built without dem_jobs"};
+  }
   std::string spec_hash(const v1::JobSpec&) override { return {}; }
   std::string code_version() override { return "none"; }
   std::string physics_version() override { return "none"; }

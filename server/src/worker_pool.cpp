@@ -14,6 +14,10 @@ namespace {
 constexpr auto kIdlePoll = std::chrono::seconds(1);
 // After a database error, wait before trying again rather than spin.
 constexpr auto kErrorBackoff = std::chrono::seconds(1);
+// A finished job whose outcome cannot be stored (disk full, database locked) is retried
+// with a backoff that doubles up to this, and logged at most this often.
+constexpr auto kStoreBackoffMax = std::chrono::seconds(30);
+constexpr auto kStoreLogEvery = std::chrono::seconds(60);
 
 }  // namespace
 
@@ -197,52 +201,82 @@ void WorkerPool::run_one(const ClaimedJob& job) {
     why = running->why;
   }
   const std::string tag = "job " + std::to_string(job.id) + ": ";
-  Expected<bool> stored = false;
-  if (result->ok()) {
-    stored = store_.finish_succeeded(job.id, job.attempt, result->value());
-    if (stored.ok() && *stored) {
-      log_line(tag + "succeeded");
-      executor_.release(job.id);
-      if (!ckpt.empty()) {
-        std::error_code ec;
-        std::filesystem::remove(ckpt, ec);
+  // Stores the outcome once; the caller retries it while the database refuses writes.
+  auto store_outcome = [&]() -> Expected<bool> {
+    Expected<bool> stored = false;
+    if (result->ok()) {
+      stored = store_.finish_succeeded(job.id, job.attempt, result->value());
+      if (stored.ok() && *stored) {
+        log_line(tag + "succeeded");
+        executor_.release(job.id);
+        if (!ckpt.empty()) {
+          std::error_code ec;
+          std::filesystem::remove(ckpt, ec);
+        }
       }
-    }
-  } else if (result->error().code == Error::Code::kCancelled) {
-    if (for_shutdown && !cluster_job_id.empty()) {
-      stored = store_.requeue(job.id, job.attempt,
-                              "server shutting down; Slurm job " + cluster_job_id + " left running, will follow it again");
-      if (stored.ok() && *stored) log_line(tag + "Slurm job " + cluster_job_id + " left running on the cluster");
-    } else if (for_shutdown) {
-      stored = store_.requeue(job.id, job.attempt, "server shutting down; back in the queue");
-      if (stored.ok() && *stored)
-        log_line(tag + "checkpointed and requeued for shutdown" +
-                 (!ckpt.empty() && std::filesystem::exists(ckpt) ? " (checkpoint " + ckpt + ")" : ""));
+    } else if (result->error().code == Error::Code::kCancelled) {
+      if (for_shutdown && !cluster_job_id.empty()) {
+        stored = store_.requeue(job.id, job.attempt,
+                                "server shutting down; Slurm job " + cluster_job_id + " left running, will follow it again");
+        if (stored.ok() && *stored) log_line(tag + "Slurm job " + cluster_job_id + " left running on the cluster");
+      } else if (for_shutdown) {
+        stored = store_.requeue(job.id, job.attempt, "server shutting down; back in the queue");
+        if (stored.ok() && *stored)
+          log_line(tag + "checkpointed and requeued for shutdown" +
+                   (!ckpt.empty() && std::filesystem::exists(ckpt) ? " (checkpoint " + ckpt + ")" : ""));
+      } else {
+        // Asked for here: who asked, plus what the executor says (where the run stopped, the
+        // scancel); otherwise the executor says why (e.g. scancel on the cluster).
+        const std::string& said = result->error().message;
+        std::string message = requested ? why : said;
+        if (requested && !said.empty() && said != "cancelled" && said != why) message += " (" + said + ")";
+        stored = store_.finish_cancelled(job.id, job.attempt, message.empty() ? "cancelled" : message);
+        if (stored.ok() && *stored) {
+          log_line(tag + "cancelled (" + message + ")");
+          if (!ckpt.empty()) {
+            std::error_code ec;
+            std::filesystem::remove(ckpt, ec);
+          }
+        }
+      }
     } else {
-      // Asked for here: who asked, plus what the executor says (where the run stopped, the
-      // scancel); otherwise the executor says why (e.g. scancel on the cluster).
-      const std::string& said = result->error().message;
-      std::string message = requested ? why : said;
-      if (requested && !said.empty() && said != "cancelled" && said != why) message += " (" + said + ")";
-      stored = store_.finish_cancelled(job.id, job.attempt, message.empty() ? "cancelled" : message);
-      if (stored.ok() && *stored) log_line(tag + "cancelled (" + message + ")");
-      if (!ckpt.empty()) {
-        std::error_code ec;
-        std::filesystem::remove(ckpt, ec);
-      }
+      v1::JobError err;
+      err.set_field(result->error().field);
+      err.set_message(result->error().message);
+      stored = store_.finish_failed(job.id, job.attempt, err);
+      if (stored.ok() && *stored) log_line(tag + "failed: " + result->error().to_string());
     }
-  } else {
-    v1::JobError err;
-    err.set_field(result->error().field);
-    err.set_message(result->error().message);
-    stored = store_.finish_failed(job.id, job.attempt, err);
-    if (stored.ok() && *stored) log_line(tag + "failed: " + result->error().to_string());
-  }
+    return stored;
+  };
+  const Expected<bool> stored = store_with_retry(tag, store_outcome);
   if (!stored.ok()) {
-    log_line(tag + "could not store the outcome: " + stored.error().to_string());
+    log_line(tag + "outcome not stored before shutdown (" + stored.error().to_string() +
+             "); the job stays RUNNING in the database and is requeued when demd starts again");
   } else if (!*stored) {
     log_line(tag + "outcome dropped: the job is no longer running under attempt " +
              std::to_string(job.attempt));
+  }
+}
+
+Expected<bool> WorkerPool::store_with_retry(const std::string& tag, const std::function<Expected<bool>()>& store) {
+  auto backoff = std::chrono::milliseconds(250);
+  auto last_log = std::chrono::steady_clock::time_point{};
+  int failures = 0;
+  for (;;) {
+    Expected<bool> stored = store();
+    if (stored.ok()) {
+      if (failures > 0) log_line(tag + "outcome stored after " + std::to_string(failures) + " failed tries");
+      return stored;
+    }
+    ++failures;
+    const auto now = std::chrono::steady_clock::now();
+    if (failures == 1 || now - last_log >= kStoreLogEvery) {
+      log_line(tag + "could not store the outcome (" + stored.error().to_string() + "); retrying until it is stored");
+      last_log = now;
+    }
+    std::unique_lock lock(mutex_);
+    if (wake_.wait_for(lock, backoff, [&] { return stopping_; })) return stored;
+    backoff = std::min<std::chrono::milliseconds>(backoff * 2, kStoreBackoffMax);
   }
 }
 

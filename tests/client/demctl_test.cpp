@@ -60,6 +60,32 @@ TEST_F(DemctlTest, ExitCodesForUsageNotFoundAndUnreachable) {
   EXPECT_EQ(demctl("--timeout 2 list", "127.0.0.1:1").code, 3);
 }
 
+// Values CLI11 used to bend: "-1" read as 2^64 - 1, an empty preset as "quick".
+TEST_F(DemctlTest, CarelessValuesAreUsageErrors) {
+  const auto negative = demctl("submit repose --preset test --seed -1");
+  EXPECT_EQ(negative.code, 2);
+  EXPECT_NE(negative.err.find("--seed"), std::string::npos) << negative.err;
+  const auto empty = demctl("submit repose --preset ''");
+  EXPECT_EQ(empty.code, 2);
+  EXPECT_NE(empty.err.find("--preset"), std::string::npos) << empty.err;
+  EXPECT_EQ(demctl("emulator build e --preset test --inputs adhesion_force --seeds 1,-2").code, 2);
+}
+
+// A 3 MB file is refused before it is read (it used to be read whole, then refused by the
+// server with the wrong limit in the message).
+TEST_F(DemctlTest, AnOversizeDatasetIsRefusedBeforeItIsRead) {
+  const std::string path = dir_->file("big.csv");
+  {
+    std::ofstream out(path);
+    out << "moisture_pct,observable,value\n";
+    const std::string row = "4,repose_angle_deg,36\n";
+    for (size_t n = 0; n < (3u << 20) / row.size(); ++n) out << row;
+  }
+  const auto r = demctl("import " + path + " --name big");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("at most 2 MiB (2097152 bytes)"), std::string::npos) << r.err;
+}
+
 TEST_F(DemctlTest, SubmitWaitPrintsResultsAndFailedJobsExitOne) {
   ASSERT_NE(port_, 0);
   const auto ok = demctl("submit repose --preset test --set sim_time=0.1 --wait --format json");

@@ -8,7 +8,7 @@ add_executable(demd_fake demd_fake_main.cpp)
 target_link_libraries(demd_fake PRIVATE dem_fake_executor CLI11::CLI11)
 
 add_executable(server_tests alpha_fit_test.cpp store_sweep_test.cpp service_test.cpp restart_test.cpp
-                            auth_test.cpp slurm_unit_test.cpp)
+                            auth_test.cpp slurm_unit_test.cpp fault_test.cpp)
 target_link_libraries(server_tests PRIVATE dem_fake_executor SQLite::SQLite3 GTest::gtest GTest::gtest_main)
 target_compile_definitions(server_tests PRIVATE DEMD_FAKE_PATH="$<TARGET_FILE:demd_fake>")
 add_dependencies(server_tests demd_fake)
@@ -29,3 +29,9 @@ set_tests_properties(deploy_recipes PROPERTIES LABELS service TIMEOUT 30)
 add_test(NAME deploy_example_config
          COMMAND demd_fake --config ${CMAKE_SOURCE_DIR}/deploy/demd.example.toml token list --db :memory:)
 set_tests_properties(deploy_example_config PROPERTIES LABELS service TIMEOUT 30)
+
+# Fault injection on the real binary: the database's disk fills mid-sweep (a 1 MB tmpfs;
+# skipped where mounting one needs root that the runner lacks).
+add_test(NAME fault_disk_full_mid_sweep
+         COMMAND bash ${CMAKE_SOURCE_DIR}/tests/faults/disk_full.sh $<TARGET_FILE:demd_fake> $<TARGET_FILE:demctl>)
+set_tests_properties(fault_disk_full_mid_sweep PROPERTIES LABELS "service;faults" TIMEOUT 120 SKIP_RETURN_CODE 77)

@@ -70,10 +70,11 @@ TEST(Migration, Version1DatabaseGainsClusterIdsTokensAndDatasetColumns) {
     auto store = server::Store::open(dir.file("m.db"));
     ASSERT_TRUE(store.ok());
   }
-  // Roll the schema back to what a version-1 demd wrote: drop what migrations 2 to 5 add.
+  // Roll the schema back to what a version-1 demd wrote: drop what migrations 2 to 6 add.
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(dir.file("m.db").c_str(), &db), SQLITE_OK);
-  for (const char* q : {"DROP TABLE emulators", "DROP INDEX jobs_cache", "ALTER TABLE jobs DROP COLUMN physics_version",
+  for (const char* q : {"ALTER TABLE jobs DROP COLUMN estimated_particle_steps",
+                        "ALTER TABLE provenance DROP COLUMN provenance_json", "DROP TABLE emulators", "DROP INDEX jobs_cache", "ALTER TABLE jobs DROP COLUMN physics_version",
                         "CREATE INDEX jobs_cache ON jobs(spec_hash, code_version, state)", "DROP TABLE tokens", "DROP INDEX jobs_owner_state", "ALTER TABLE jobs DROP COLUMN cluster_job_id",
                         "ALTER TABLE sweeps DROP COLUMN points_json", "ALTER TABLE datasets DROP COLUMN sha256",
                         "ALTER TABLE datasets DROP COLUMN csv_text", "ALTER TABLE measurements DROP COLUMN feeder",
@@ -478,10 +479,26 @@ TEST_F(AuthTest, PerUserParticleStepsBudgetSaysWhy) {
   s.set_seed(2);
   const auto st = submit_as(tokens_["sam"], s, &r);
   EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
-  EXPECT_NE(st.error_message().find("budget: user sam has used 1e+05 particle-steps in the last 24 h"),
+  EXPECT_NE(st.error_message().find("budget: user sam has 1e+05 particle-steps done in the last 24 h"),
             std::string::npos)
       << st.error_message();
   EXPECT_TRUE(submit_as(tokens_["sue"], s, &r).ok()) << "another user still has budget";
+}
+
+// A burst of submissions cannot overrun the budget before any job ends: a queued job is
+// charged its most possible cost (particles x steps) at once.
+TEST_F(AuthTest, QueuedJobsAreChargedTheirEstimatedCostAtSubmission) {
+  server::ServerConfig c = config_;
+  c.user_particle_steps = 1.5e5;  // one 0.1 s fake job costs 1e5 at most
+  start(c);
+  v1::SubmitJobResponse r;
+  auto s = spec(v1::REPOSE, 0.1);
+  ASSERT_TRUE(submit_as(tokens_["sam"], s, &r).ok());
+  s.set_seed(2);
+  const auto st = submit_as(tokens_["sam"], s, &r);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_NE(st.error_message().find("up to 2e+05 in jobs queued or running"), std::string::npos)
+      << st.error_message();
 }
 
 TEST(NoAuth, ExplicitNoAuthServesEveryoneAsAdmin) {

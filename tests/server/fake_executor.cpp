@@ -1,5 +1,7 @@
 #include "fake_executor.hpp"
 
+#include <algorithm>
+
 #include <google/protobuf/util/json_util.h>
 
 #include <chrono>
@@ -69,6 +71,25 @@ Result<v1::JobSpec> FakeExecutor::resolve(const v1::JobSpec& spec) {
   return r;
 }
 
+Result<jobs::CostEstimate> FakeExecutor::estimate_cost(const v1::JobSpec& resolved) {
+  const auto& p = resolved.params();
+  jobs::CostEstimate c;
+  c.particles = 1000;
+  if (resolved.kind() != v1::REPOSE && p.has_particle_diameter()) {
+    // A feeder's barrel annulus and hopper at random close packing, as the real estimate.
+    const double d = p.particle_diameter(), pi = 3.14159265358979;
+    const double annulus = 0.25 * pi * (p.barrel_diameter() * p.barrel_diameter() - p.shaft_diameter() * p.shaft_diameter());
+    const double volume = annulus * (p.hopper_length() + p.feeder_length()) +
+                          p.hopper_length() * p.hopper_width() * (p.hopper_height() + p.barrel_diameter());
+    c.particles = std::max(c.particles, 0.64 * volume / (pi / 6 * d * d * d));
+  }
+  const double dt_fraction = p.has_dt_fraction() ? p.dt_fraction() : 0.06;
+  if (!(dt_fraction > 0)) return invalid_argument("params.dt_fraction", "must be > 0");
+  c.steps = 1000 * p.sim_time() * 0.06 / dt_fraction;
+  c.particle_steps = c.particles * c.steps;
+  return c;
+}
+
 std::string FakeExecutor::spec_hash(const v1::JobSpec& resolved) {
   return std::to_string(std::hash<std::string>{}(canonical(resolved)));
 }
@@ -79,7 +100,8 @@ Result<v1::JobResult> FakeExecutor::run(const v1::JobSpec& spec, const jobs::Run
   if (p.friction_pp() == 0.99) throw std::runtime_error("fake executor asked to throw");
   const double total = p.sim_time();
   double done = read_checkpoint(control.checkpoint_path);
-  if (done >= 0) {
+  const bool resumed = done >= 0;
+  if (resumed) {
     ++runs_resumed;
   } else {
     done = 0;
@@ -149,6 +171,9 @@ Result<v1::JobResult> FakeExecutor::run(const v1::JobSpec& spec, const jobs::Run
   pv->set_wall_seconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
   pv->set_threads(control.threads);
   pv->set_particle_steps(1e6 * total);  // for the per-user budget tests
+  pv->set_steps(static_cast<int64_t>(1000 * total));
+  pv->set_sim_time(total);
+  pv->set_resumed(resumed);
   pv->add_notes("fake executor");
   return result;
 }

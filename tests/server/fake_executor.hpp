@@ -18,6 +18,9 @@ class FakeExecutor final : public server::JobExecutor {
 
   Result<v1::JobSpec> resolve(const v1::JobSpec& spec) override;
   Result<v1::JobResult> run(const v1::JobSpec& resolved, const jobs::RunControl& control) override;
+  // 1000 particles; 1000 steps per simulated second at dt_fraction 0.06 (fewer steps at a
+  // larger dt_fraction), so the default estimate is what run() charges: 1e6 x sim_time.
+  Result<jobs::CostEstimate> estimate_cost(const v1::JobSpec& resolved) override;
   std::string spec_hash(const v1::JobSpec& resolved) override;
   std::string code_version() override { return "fake-1"; }
   std::string physics_version() override { return "fake-physics-1"; }

@@ -111,6 +111,78 @@ TEST(Restart, KillNineMidSweepThenEveryJobEndsExactlyOnce) {
   EXPECT_NE(text.find("resuming from checkpoint"), std::string::npos) << text;
 }
 
+// Fault injection: kill -9 at 20 random moments while a sweep runs and datasets are
+// imported, then one clean start. Every job ends exactly once with its whole result, and
+// every import is there whole or not at all.
+TEST(Restart, TwentyKillsAtRandomMomentsLoseNothingAndHalfStoreNothing) {
+  TempDir dir;
+  const std::string log = dir.file("demd.log");
+  std::vector<std::string> args = demd_args(dir);
+  args.insert(args.end(), {"--fake-wall-per-sim-second", "1", "--checkpoint-interval", "0.1"});
+  constexpr int kJobs = 12;
+  constexpr int kKills = 20;
+  constexpr int kRows = 3000;
+  std::string csv = "moisture_pct,observable,value\n";
+  for (int i = 0; i < kRows; ++i) csv += std::to_string(i % 20) + ",repose_angle_deg,35\n";
+
+  std::mt19937 rng(20261220);  // fixed: the same kill moments on every run
+  std::uniform_int_distribution<int> delay_ms(30, 450);
+  int64_t sid = 0;
+  for (int k = 0; k <= kKills; ++k) {
+    const size_t lines_before = count_lines(log);
+    DemdProcess demd(DEMD_FAKE_PATH, args, log);
+    const int port = demd.wait_for_port(std::chrono::milliseconds(10000), lines_before);
+    ASSERT_NE(port, 0) << read_all(log);
+    auto stub = make_stub("127.0.0.1:" + std::to_string(port));
+    if (k == 0) {
+      grpc::ClientContext ctx;
+      v1::SubmitSweepRequest req;
+      *req.mutable_base() = spec(v1::SHORT_FEEDER, 0.4);
+      auto* a = req.add_axes();
+      a->set_param("rps");
+      for (int i = 0; i < kJobs; ++i) a->add_values(std::to_string(0.2 + 0.05 * i));
+      v1::SubmitSweepResponse resp;
+      ASSERT_TRUE(stub->SubmitSweep(&ctx, req, &resp).ok());
+      sid = resp.sweep().id();
+    }
+    if (k == kKills) {  // the clean run: everything finishes
+      ASSERT_TRUE(wait_until([&] { return get_sweep(*stub, sid).done(); }, seconds(60))) << read_all(log);
+      demd.signal(SIGTERM);
+      EXPECT_EQ(demd.wait_exit(std::chrono::milliseconds(10000)), 0);
+      break;
+    }
+    // An import in flight when the kill lands (or just before, or just after).
+    std::thread import([&stub, &csv, k] {
+      grpc::ClientContext ctx;
+      v1::ImportDatasetRequest req;
+      req.set_name("kill-" + std::to_string(k));
+      req.set_csv(csv);
+      v1::Dataset d;
+      (void)stub->ImportDataset(&ctx, req, &d);
+    });
+    std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms(rng)));
+    demd.kill9();
+    import.join();
+  }
+
+  const std::string db = dir.file("jobs.db");
+  const auto terminal = query_ints(db,
+                                   "SELECT count(*) FROM job_events WHERE state IN ('SUCCEEDED','FAILED','CANCELLED') "
+                                   "GROUP BY job_id ORDER BY job_id");
+  ASSERT_EQ(terminal.size(), size_t(kJobs));
+  for (int64_t n : terminal) EXPECT_EQ(n, 1);
+  EXPECT_EQ(query_ints(db, "SELECT count(*) FROM jobs WHERE state = 'SUCCEEDED'").at(0), kJobs);
+  const auto results = query_ints(db, "SELECT count(*) FROM results GROUP BY job_id ORDER BY job_id");
+  ASSERT_EQ(results.size(), size_t(kJobs));
+  for (int64_t n : results) EXPECT_EQ(n, 2);
+  EXPECT_EQ(query_ints(db, "SELECT count(*) FROM provenance").at(0), kJobs);
+  const auto rows = query_ints(db,
+                               "SELECT (SELECT count(*) FROM measurements m WHERE m.dataset_id = d.id) "
+                               "FROM datasets d");
+  for (int64_t n : rows) EXPECT_EQ(n, kRows) << "a dataset was stored in part";
+  EXPECT_GE(query_ints(db, "SELECT count(*) FROM jobs WHERE attempts > 1").at(0), 1);
+}
+
 TEST(Restart, SigtermCheckpointsRunningJobsAndExitsCleanly) {
   TempDir dir;
   const std::string log = dir.file("demd.log");

@@ -473,6 +473,17 @@ TEST_F(ServiceTest, ShutdownCheckpointsAndTheNextStartResumes) {
   EXPECT_EQ(job.state(), v1::JOB_STATE_SUCCEEDED);
   EXPECT_EQ(job.attempts(), 2);
   EXPECT_EQ(exec_->runs_resumed, 1);
+  // The database keeps the whole provenance: a resumed result is told apart from a fresh one.
+  grpc::ClientContext rctx;
+  v1::GetResultsRequest rr;
+  rr.set_job_id(id);
+  v1::GetResultsResponse res;
+  ASSERT_TRUE(stub_->GetResults(&rctx, rr, &res).ok());
+  ASSERT_EQ(res.entries_size(), 1);
+  const auto& pv = res.entries(0).result().provenance();
+  EXPECT_TRUE(pv.resumed());
+  EXPECT_EQ(pv.steps(), 2000);
+  EXPECT_DOUBLE_EQ(pv.sim_time(), 2.0);
 }
 
 TEST_F(ServiceTest, SubmitAfterShutdownIsUnavailable) {

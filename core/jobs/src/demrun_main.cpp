@@ -72,18 +72,28 @@ int main(int argc, char** argv) {
   CLI::App app{"Runs one DEM job (repose, short_feeder, long_feeder) and prints its result"};
   std::string kind_text, preset, spec_file, checkpoint, vtk_dir;
   std::vector<std::string> sets;
-  bool as_json = false, resolve_only = false;
+  bool as_json = false, resolve_only = false, estimate_only = false;
   int threads = 0;
   long long vtk_every = 0;
   double checkpoint_interval = 60;
   std::uint64_t seed = 0;
   app.add_option("kind", kind_text, "repose, short_feeder or long_feeder");
-  app.add_option("--preset", preset, "paper, quick (default) or test");
-  auto* seed_opt = app.add_option("--seed", seed, "random seed");
+  app.add_option("--preset", preset, "paper, quick (default) or test")
+      ->check(CLI::Validator([](std::string& v) -> std::string { return v.empty() ? "must not be empty" : ""; }, "TEXT"));
+  // Digits only: CLI11 would read "-1" as 2^64 - 1.
+  auto* seed_opt = app.add_option("--seed", seed, "random seed")
+                       ->check(CLI::Validator(
+                           [](std::string& v) -> std::string {
+                             return v.empty() || v.find_first_not_of("0123456789") != std::string::npos
+                                        ? "must be a whole number from 0 to 18446744073709551615"
+                                        : "";
+                           },
+                           "UINT64"));
   app.add_option("--set", sets, "key=value: a Params field (spec.proto), repeatable")->take_all();
   app.add_option("--spec", spec_file, "JobSpec as JSON (protobuf JSON mapping)");
   app.add_flag("--json", as_json, "print the JobResult as JSON");
   app.add_flag("--resolve", resolve_only, "print the resolved spec as JSON and exit");
+  app.add_flag("--estimate", estimate_only, "print the job's most possible cost (particles, steps) and exit");
   app.add_option("--threads", threads, "OpenMP threads (0 = OpenMP's default)")->check(CLI::NonNegativeNumber);
   app.add_option("--checkpoint", checkpoint, "checkpoint file: written periodically and on SIGINT/SIGTERM; resumed from if present");
   app.add_option("--checkpoint-interval", checkpoint_interval, "wall seconds between checkpoints")->check(CLI::PositiveNumber);
@@ -118,6 +128,13 @@ int main(int argc, char** argv) {
   if (!resolved.ok()) return fail(resolved.error());
   if (resolve_only) {
     std::printf("%s\n", json_of(*resolved, true).c_str());
+    return 0;
+  }
+  if (estimate_only) {
+    auto cost = dem::jobs::estimate_cost(*resolved);
+    if (!cost.ok()) return fail(cost.error());
+    std::printf("at most %.4g particles x %.4g time steps = %.4g particle-steps (an upper bound, known before the run)\n",
+                cost->particles, cost->steps, cost->particle_steps);
     return 0;
   }
 

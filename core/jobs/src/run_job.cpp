@@ -3,12 +3,43 @@
 #include <omp.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
+#include <limits>
 
 #include "jobs_internal.hpp"
 #include "model.hpp"
 
 namespace dem::jobs {
+
+namespace {
+constexpr double kRandomClosePacking = 0.64;  // solid fraction of a hopper filled at most
+}  // namespace
+
+Result<CostEstimate> estimate_cost(const v1::JobSpec& resolved) {
+  const v1::Params& p = resolved.params();
+  auto model = detail::make_model(p);
+  if (!model.ok()) return model.error();
+  CostEstimate c;
+  double sim_time = 0;
+  if (resolved.kind() == v1::REPOSE) {
+    // Pouring ends by sim_time at the latest, settling by settle_time_max after it.
+    c.particles = double(p.max_particles());
+    sim_time = p.sim_time() + p.settle_time_max();
+  } else {
+    // The barrel annulus (hopper to outlet) and the hopper, at random close packing.
+    const double d = p.particle_diameter();
+    const double annulus = 0.25 * kPi * (p.barrel_diameter() * p.barrel_diameter() - p.shaft_diameter() * p.shaft_diameter());
+    const double volume = annulus * (p.hopper_length() + p.feeder_length()) +
+                          p.hopper_length() * p.hopper_width() * (p.hopper_height() + p.barrel_diameter());
+    c.particles = kRandomClosePacking * volume / (kPi / 6.0 * d * d * d);
+    sim_time = p.fill_time() + p.sim_time();
+  }
+  const double dt = model->config.dt;
+  c.steps = dt > 0 ? std::ceil(sim_time / dt) : std::numeric_limits<double>::infinity();
+  c.particle_steps = c.particles * c.steps;
+  return c;
+}
 
 Result<v1::JobResult> run_job(const v1::JobSpec& spec, const RunControl& control) {
   // Whatever arrives is resolved again: resolving a resolved spec changes nothing, and a

@@ -14,6 +14,7 @@
 
 #include <limits>
 #include <span>
+#include <cstddef>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -87,5 +88,10 @@ std::vector<std::pair<int, std::string>> csv_records(std::string_view text);
 bool parse_number(std::string_view field, double& out);
 
 std::string read_text_file(const std::string& path, bool& ok);
+
+// The largest dataset file the service takes (ImportDataset), and a reader that checks
+// the size before reading a byte, so a huge file costs no memory.
+inline constexpr std::size_t kMaxDatasetFileBytes = std::size_t{2} << 20;  // 2 MiB
+Result<std::string> read_dataset_file(const std::string& path);
 
 }  // namespace dem::loop

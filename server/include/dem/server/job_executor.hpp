@@ -37,6 +37,8 @@ class JobExecutor {
   // Runs a resolved spec; returns kCancelled when control.cancel was set. Must be safe to
   // call from several worker threads at once.
   virtual Result<v1::JobResult> run(const v1::JobSpec& resolved, const jobs::RunControl& control) = 0;
+  // The most a resolved job can cost (particles, steps), for the server's compute bounds.
+  virtual Result<jobs::CostEstimate> estimate_cost(const v1::JobSpec& resolved) = 0;
   // Cache key of a resolved spec.
   virtual std::string spec_hash(const v1::JobSpec& resolved) = 0;
   virtual std::string code_version() = 0;

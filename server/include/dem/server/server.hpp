@@ -15,6 +15,10 @@ class App;
 
 namespace dem::server {
 
+// Whether a listen address (host:port, [v6]:port or unix:path) can be reached only from
+// this machine: 127.0.0.0/8, ::1, localhost or a Unix socket.
+bool is_loopback_listen_address(const std::string& listen);
+
 struct ServerConfig {
   std::string db_path = "demd.db";
   std::string listen = "127.0.0.1:50051";
@@ -22,6 +26,9 @@ struct ServerConfig {
   int threads_per_job = 0;            // 0 = the cores shared among the workers (local executor)
   int64_t max_queued = 10000;         // RESOURCE_EXHAUSTED beyond this many queued jobs
   int max_sweep_jobs = 1000;          // INVALID_ARGUMENT for larger sweeps
+  double max_job_particle_steps = 2e12;  // INVALID_ARGUMENT above: a job's most possible
+                                        // particles x steps (jobs::estimate_cost); paper
+                                        // presets need at most 2.6e11
   int64_t max_particles = 2000000;    // INVALID_ARGUMENT when a resolved spec asks for more
                                       // (repose: max_particles; feeders: estimated from the volume)
   std::string checkpoint_dir;         // "" = <db>.checkpoints
@@ -41,6 +48,7 @@ struct ServerConfig {
   std::string tls_client_ca;          // PEM CA: clients must present a certificate it signed
   bool plaintext = false;             // serve without TLS
   bool no_auth = false;               // accept calls without a bearer token (everyone is admin)
+  bool allow_plaintext_network = false;  // --plaintext on an address other than loopback
 
   // Per-user bounds, so that one user's sweep cannot starve the lab (0 = none).
   int64_t user_max_active = 0;        // QUEUED + RUNNING jobs per user

@@ -26,6 +26,7 @@ struct NewJob {
   std::string spec_hash;
   std::string code_version;     // provenance
   std::string physics_version;  // the cache key with spec_hash
+  double estimated_particle_steps = 0;  // the most it can cost, charged to the budget while active
   std::map<std::string, std::string> sweep_point;
   int replicate = 0;
 };
@@ -88,7 +89,7 @@ struct TokenRecord {
 
 class Store {
  public:
-  static constexpr int kSchemaVersion = 5;
+  static constexpr int kSchemaVersion = 6;
 
   // Opens (creating and migrating) the database. `physics_version`: the server's; a
   // SUCCEEDED job stored under another one is reported stale (v1::Job.stale).
@@ -137,7 +138,9 @@ class Store {
   // Owner name of a job (for "cancel your own").
   Expected<std::string> job_owner(int64_t id);
   // Deletes a finished job outside any sweep with its results and events.
-  Outcome delete_job(int64_t id);
+  // Removes a finished job and its results; its events stay (the audit log), closed by a
+  // DELETED event naming `by`, and its id is never given to another job.
+  Outcome delete_job(int64_t id, const std::string& by = "");
 
   // Datasets. import_dataset stores all rows in one transaction (ALREADY_EXISTS when the
   // name is taken); get_dataset finds by id, or by name when name is not empty.

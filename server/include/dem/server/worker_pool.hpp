@@ -4,6 +4,7 @@
 #include <atomic>
 #include <condition_variable>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -57,6 +58,9 @@ class WorkerPool {
   };
   void worker_loop(int index);
   void run_one(const ClaimedJob& job);
+  // Calls `store` until it succeeds or the pool stops: a finished job is never left RUNNING
+  // with no worker because one write failed (disk full). Returns the last try's answer.
+  Expected<bool> store_with_retry(const std::string& tag, const std::function<Expected<bool>()>& store);
 
   Store& store_;
   JobExecutor& executor_;

@@ -41,6 +41,15 @@ struct RunControl {
 // "params.rps", and the allowed range) and fills in the defaults.
 Result<v1::JobSpec> resolve_spec(const v1::JobSpec& spec);
 
+// What a resolved job will cost at most, known before it runs, so that a server can bound
+// a request's compute (a tiny dt_fraction or a huge sim_time) before it holds a worker.
+struct CostEstimate {
+  double particles = 0;       // most particles the job holds at once
+  double steps = 0;           // time steps of its longest possible run
+  double particle_steps = 0;  // particles x steps: the unit of the server's budgets
+};
+Result<CostEstimate> estimate_cost(const v1::JobSpec& resolved);
+
 // Runs the job to completion (or until cancelled) and returns its result with
 // provenance (resolved spec, spec hash, code version, seed, preset, wall time, ...).
 Result<v1::JobResult> run_job(const v1::JobSpec& spec, const RunControl& control);
