@@ -312,8 +312,7 @@ ObservableEmulator::Prediction ObservableEmulator::predict(const ParamMap& param
   for (int k = 0; k < u.size(); ++k) {
     if (!(u(k) >= -1e-9 && u(k) <= 1 + 1e-9)) p.extrapolated = true;
   }
-  p.mean = gp.mean(u);
-  p.latent_var = gp.variance(u);
+  gp.mean_and_variance(u, p.mean, p.latent_var);
   const double sd = noise.sd_at(u.cwiseMax(0.0).cwiseMin(1.0));
   p.sim_var = sd * sd;
   return p;

@@ -404,6 +404,12 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     auto& chosen = rep.terms[static_cast<size_t>(best)];
     if (rep.p_family < o.significance && chosen.off_excluded) {
       chosen.added = true;
+      // A rival within 2 of the chosen LR (a likelihood ratio of e below) fits the data
+      // about as well: the data do not tell the two apart, and the report says so.
+      for (const auto& t : rep.terms)
+        if (&t != &chosen && std::isfinite(t.lr) && t.lr > chosen.lr - 2.0)
+          chosen.note += (chosen.note.empty() ? "" : "; ") + t.term + " fits almost as well (LR " + fmt(t.lr, 3) +
+                         " against " + fmt(chosen.lr, 3) + "): these data hardly tell them apart";
     } else {
       chosen.note = rep.p_family >= o.significance ? "the largest LR is not significant over the candidates"
                                                    : "its interval does not exclude the off value";

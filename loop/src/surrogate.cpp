@@ -103,10 +103,24 @@ double GaussianProcess::mean(const Eigen::VectorXd& x) const {
 }
 
 double GaussianProcess::variance(const Eigen::VectorXd& x) const {
+  double m = 0, v = 0;
+  mean_and_variance(x, m, v);
+  return v;
+}
+
+void GaussianProcess::mean_and_variance(const Eigen::VectorXd& x, double& mean, double& variance) const {
   Eigen::VectorXd k(xt_.cols());
-  for (int i = 0; i < xt_.cols(); ++i) k(i) = kernel_raw(x.data(), xt_.col(i).data());
-  const double v = sf2_ - k.dot(llt_.solve(k));
-  return std::max(0.0, v) * y_scale_ * y_scale_;
+  double m = 0;
+  for (int i = 0; i < xt_.cols(); ++i) {
+    k(i) = kernel_raw(x.data(), xt_.col(i).data());
+    m += k(i) * alpha_(i);
+  }
+  double lin = beta_(0);
+  for (int j = 0; j < x.size(); ++j) lin += beta_(1 + j) * x(j);
+  mean = lin + y_scale_ * m;
+  // k' K^-1 k = |L^-1 k|^2: one triangular solve instead of two.
+  llt_.matrixL().solveInPlace(k);
+  variance = std::max(0.0, sf2_ - k.squaredNorm()) * y_scale_ * y_scale_;
 }
 
 void GaussianProcess::leave_one_out(Eigen::VectorXd& mean, Eigen::VectorXd& var) const {

@@ -10,6 +10,7 @@
 
 #include "dem/server/params_text.hpp"
 #include "sha256.hpp"
+#include "dem/text.hpp"
 #include "sqlite.hpp"
 
 namespace dem::server {
@@ -1023,6 +1024,11 @@ Outcome Store::delete_job(int64_t id, const std::string& by) {
 
 Expected<std::string> Store::add_token(const std::string& user, Role role, int64_t expires_unix_ms,
                                        const std::string& note) {
+  // Both are printed by `token list` and in logs: nothing in them may act on a terminal.
+  if (user.empty() || user.size() > 64 || !dem::text::is_printable(user))
+    return invalid("user", "a token's user is 1..64 printable characters (no control characters)");
+  if (note.size() > 1024 || !dem::text::is_printable(note))
+    return invalid("note", "a token's note is at most 1024 printable characters (no control characters)");
   std::string salt, secret;
   try {
     salt = random_hex(16);

@@ -53,6 +53,10 @@ TEST(Tokens, StoredHashedVerifiedRevokedAndExpired) {
   EXPECT_FALSE(s.verify_token("hello")->has_value());
   EXPECT_FALSE(s.verify_token(server::format_token(999, secret))->has_value());
 
+  // A user or note that would act on the terminal of `token list` is refused.
+  EXPECT_EQ(s.add_token("eve", Role::kReader, 0, "laptop\x1b[2J").error().field, "note");
+  EXPECT_EQ(s.add_token("eve\xE2\x80\xAEnimda", Role::kReader, 0, "").error().field, "user");
+
   auto expired = s.add_token("bob", Role::kReader, server::now_unix_ms() - 1, "");
   ASSERT_TRUE(expired.ok());
   EXPECT_FALSE(s.verify_token(*expired)->has_value());

@@ -21,6 +21,8 @@ class GaussianProcess {
   // Variance of the latent function (what the simulator would give with infinitely
   // many replicates) at x.
   double variance(const Eigen::VectorXd& x) const;
+  // Both at once: the kernel vector is computed once (the emulator loop's hot path).
+  void mean_and_variance(const Eigen::VectorXd& x, double& mean, double& variance) const;
   // Leave-one-out predictions of the training values with the fitted hyperparameters
   // (R&W eq. 5.12): per point the mean and variance of its value (its noise included)
   // given all the others. The linear mean stays the full fit's.

@@ -1,0 +1,180 @@
+// The emulator loop's decision over three candidates at once, on a known world with noise
+// the size of the DEM's at `quick` (heap angle 3.2 deg seed to seed, alpha a few per cent):
+// each candidate at a realistic size is named (power), nothing hidden adds nothing (false
+// positives), and two hidden effects at once, outside the one-term model class, name a
+// true term and no false one. Every figure is counted over 50 datasets.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <random>
+
+#include "dem/loop/emulator_loop.hpp"
+
+using namespace dem;
+using namespace dem::loop;
+
+namespace {
+
+double unit_log(double f) { return (std::log10(f) + 8) / (std::log10(3e-5) + 8); }
+
+// Hidden inputs of the world besides the per-level adhesion.
+struct Hidden {
+  double mu_r = 0.0;          // rolling resistance
+  double wall_ratio_log = 0;  // log10 of wall adhesion over particle adhesion
+  double friction_pp = 0.36;  // the base value
+};
+
+// The heap: adhesion, rolling resistance and friction raise the angle; porosity rises with
+// adhesion and friction (frictional spheres pack looser: about 0.36 to 0.42 from mu 0.1 to
+// 1) but hardly with rolling resistance. The feeder: adhesion lowers alpha, friction a
+// little, wall adhesion more (powder held at the barrel) without touching the heap.
+double world(const std::string& obs, double f, double mu_r, double f_wall, double mu) {
+  const double a = unit_log(f), r = mu_r / 0.4, w = unit_log(f_wall), fr = (mu - 0.36) / 0.44;
+  if (obs == "repose_angle_deg") return 17 + 15 * a + 25 * r + 12 * fr;
+  if (obs == "porosity") return 0.34 + 0.1 * a + 0.01 * r + 0.05 * fr;
+  return 15 - 6 * a - 0.5 * r - 1.5 * fr - 4 * w;  // alpha_short, g/rev
+}
+
+const Emulator& emulator() {
+  static const Emulator em = [] {
+    EmulatorData d;
+    d.name = "world3";
+    d.preset = "analytic";
+    d.physics_version = "w";
+    d.inputs = *emulator_inputs({"adhesion_force", "rolling_friction", "wall_adhesion_force", "friction_pp", "rps"});
+    d.experiments = {Experiment::kRepose, Experiment::kShortFeeder};
+    d.points = 40;
+    d.seeds = {1, 2};
+    std::mt19937_64 rng(7);
+    std::normal_distribution<double> z;
+    for (auto e : d.experiments)
+      for (auto run : d.design_runs(e)) {
+        run.state = "succeeded";
+        run.physics_version = "w";
+        const double f = run.params["adhesion_force"], mu_r = run.params["rolling_friction"];
+        const double fw = run.params["wall_adhesion_force"], mu = run.params["friction_pp"];
+        if (e == Experiment::kRepose) {
+          run.observables["repose_angle_deg"] = world("repose_angle_deg", f, mu_r, fw, mu) + 3.2 * z(rng);
+          run.observables["porosity"] = world("porosity", f, mu_r, fw, mu) + 0.01 * z(rng);
+        } else {
+          run.observables["alpha_short"] = world("alpha_short", f, mu_r, fw, mu) + 0.3 * z(rng);
+        }
+        d.runs.push_back(run);
+      }
+    auto fitted = Emulator::fit(d);
+    EXPECT_TRUE(fitted.ok()) << fitted.error().to_string();
+    return *fitted;
+  }();
+  return em;
+}
+
+// Five moisture levels, adhesion log-linear in moisture, the lab's uncertainties.
+Dataset dataset(const Hidden& h, std::uint64_t seed) {
+  Dataset ds;
+  ds.name = "world3-" + std::to_string(seed);
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> z;
+  for (int l = 0; l < 5; ++l) {
+    const double f = std::pow(10.0, -7.0 + 0.4 * l);
+    const double fw = std::min(3e-5, f * std::pow(10.0, h.wall_ratio_log));
+    for (const auto& [obs, u] : {std::pair<const char*, double>{"repose_angle_deg", 2.0}, {"porosity", 0.01},
+                                 {"alpha_short", 0.3}}) {
+      Measurement m;
+      m.moisture_pct = 4 + 4 * l;
+      m.observable = obs;
+      m.value = world(obs, f, h.mu_r, fw, h.friction_pp) + u * z(rng);
+      m.uncertainty = u;
+      m.rps = 0.8;
+      m.row = static_cast<int>(ds.rows.size()) + 2;
+      ds.rows.push_back(m);
+    }
+  }
+  return ds;
+}
+
+// Which candidates the loop added, over `trials` datasets of one world.
+std::map<std::string, int> added_terms(const Hidden& h, int trials, std::uint64_t first_seed, int* verdict_base = nullptr) {
+  EmulatorLoopOptions o;
+  o.bootstrap = 39;
+  o.power_datasets = 0;
+  o.candidates = {"rolling_friction", "wall_adhesion_force", "friction_pp"};
+  std::map<std::string, int> added;
+  for (int t = 0; t < trials; ++t) {
+    o.seed = first_seed + static_cast<std::uint64_t>(t);
+    auto rep = run_emulator_loop(dataset(h, first_seed + 1000 + static_cast<std::uint64_t>(t)), emulator(), o);
+    EXPECT_TRUE(rep.ok()) << rep.error().to_string();
+    if (!rep.ok()) continue;
+    for (const auto& term : rep->terms)
+      if (term.added) ++added[term.term];
+    if (verdict_base) *verdict_base += rep->verdict == "base_sufficient";
+  }
+  return added;
+}
+
+constexpr int kTrials = 50;
+
+TEST(EmulatorLoopCandidates, NothingHiddenAddsNothing) {
+  int base = 0;
+  const auto added = added_terms({}, kTrials, 1, &base);
+  int any = 0;
+  for (const auto& [term, n] : added) any += n;
+  std::printf("nothing hidden, 3 candidates: a term added %d times in %d datasets, base_sufficient %d\n", any, kTrials,
+              base);
+  EXPECT_LE(any, kTrials / 10) << "false-positive rate above 0.1";
+  EXPECT_GE(base, kTrials * 8 / 10) << "structure claimed in noise";
+}
+
+// One hidden candidate at a realistic size: named in at least 80 % of the datasets
+// (power), another candidate chosen in at most 10 %.
+void expect_named(const char* term, const Hidden& h, std::uint64_t first_seed) {
+  const auto added = added_terms(h, kTrials, first_seed, nullptr);
+  const int right = added.count(term) ? added.at(term) : 0;
+  int wrong = 0;
+  for (const auto& [t, n] : added)
+    if (t != term) wrong += n;
+  std::printf("hidden %s: named in %d of %d datasets, another term chosen %d times\n", term, right, kTrials, wrong);
+  EXPECT_GE(right, kTrials * 8 / 10) << term << ": power below 0.8";
+  EXPECT_LE(wrong, kTrials / 10) << term << ": a wrong term chosen";
+}
+
+TEST(EmulatorLoopCandidates, HiddenRollingResistanceIsNamed) {
+  Hidden h;
+  h.mu_r = 0.2;
+  expect_named("rolling_friction", h, 100);
+}
+
+// Walls 20x stickier than the particles (at 10x the power measured 0.76: bench/RESULTS.md).
+TEST(EmulatorLoopCandidates, HiddenWallAdhesionIsNamed) {
+  Hidden h;
+  h.wall_ratio_log = std::log10(20.0);
+  expect_named("wall_adhesion_force", h, 100);
+}
+
+TEST(EmulatorLoopCandidates, HiddenFrictionIsNamed) {
+  Hidden h;
+  h.friction_pp = 0.6;
+  expect_named("friction_pp", h, 100);
+}
+
+// Two effects at once, outside the one-term model class: a true term is named, no false
+// one, and the verdict never says the base model suffices.
+TEST(EmulatorLoopCandidates, TwoHiddenEffectsNameATrueTermAndNoFalseOne) {
+  Hidden both;
+  both.mu_r = 0.2;
+  both.wall_ratio_log = 1.0;
+  int base = 0;
+  const auto added = added_terms(both, kTrials, 300, &base);
+  const int true_terms = (added.count("rolling_friction") ? added.at("rolling_friction") : 0) +
+                         (added.count("wall_adhesion_force") ? added.at("wall_adhesion_force") : 0);
+  const int false_terms = added.count("friction_pp") ? added.at("friction_pp") : 0;
+  std::printf("hidden rolling + wall adhesion: a true term added %d times, friction_pp %d times, base_sufficient %d "
+              "of %d\n",
+              true_terms, false_terms, base, kTrials);
+  EXPECT_GE(true_terms, kTrials * 8 / 10);
+  EXPECT_LE(false_terms, kTrials / 10);
+  EXPECT_LE(base, kTrials / 10);
+}
+
+}  // namespace
