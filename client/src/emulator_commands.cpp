@@ -12,6 +12,7 @@
 
 #include "dem/loop/emulator.hpp"
 #include "dem/server/params_text.hpp"
+#include "job_pages.hpp"
 #include "server_simulator.hpp"
 
 namespace dem::client {
@@ -59,16 +60,8 @@ Result<std::vector<v1::Job>> jobs_with_tag(Connection& c, const std::string& tag
   std::vector<v1::Job> out;
   v1::ListJobsRequest req;
   req.set_tag(tag);
-  req.set_page_size(1000);
-  for (;;) {
-    v1::ListJobsResponse resp;
-    auto ctx = c.context(true);
-    const auto st = c.stub.ListJobs(ctx.get(), req, &resp);
-    if (!st.ok()) return Error{Error::Code::kIo, "server", st.error_message()};
-    out.insert(out.end(), resp.jobs().begin(), resp.jobs().end());
-    if (resp.next_page_token() == 0) break;
-    req.set_page_token(resp.next_page_token());
-  }
+  const auto st = list_all_jobs(c.stub, [&c] { return c.context(true); }, req, out);
+  if (!st.ok()) return Error{Error::Code::kIo, "server", st.error_message()};
   return out;
 }
 

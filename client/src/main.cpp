@@ -21,6 +21,7 @@
 #include "recheck.hpp"
 #include "emulator_commands.hpp"
 #include "cli_checks.hpp"
+#include "job_pages.hpp"
 #include "output.hpp"
 
 namespace {
@@ -672,16 +673,8 @@ int main(int argc, char** argv) {
       std::vector<v1::Job> jobs;
       v1::ListJobsRequest lr;
       lr.set_sweep_id(sid);
-      lr.set_page_size(1000);
-      for (;;) {
-        v1::ListJobsResponse page;
-        auto lctx = c.ctx();
-        const auto lst = c.stub().ListJobs(lctx.get(), lr, &page);
-        if (!lst.ok()) return report(lst, g);
-        jobs.insert(jobs.end(), page.jobs().begin(), page.jobs().end());
-        if (page.next_page_token() == 0) break;
-        lr.set_page_token(page.next_page_token());
-      }
+      if (const auto lst = dem::client::list_all_jobs(c.stub(), [&c] { return c.ctx(); }, lr, jobs); !lst.ok())
+        return report(lst, g);
       progress.update(jobs, std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
       if (tty) {
         std::cerr << "\r\033[Kdemctl: sweep " << sid << " " << progress.line() << std::flush;

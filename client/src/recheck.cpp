@@ -8,6 +8,7 @@
 #include <thread>
 
 #include "dem/server/params_text.hpp"
+#include "job_pages.hpp"
 
 namespace dem::client {
 namespace {
@@ -39,16 +40,8 @@ int recheck_command(Connection& c, const RecheckOptions& o) {
   v1::ListJobsRequest req;
   req.set_stale_only(true);
   req.set_sweep_id(o.sweep_id);
-  req.set_page_size(1000);
-  for (;;) {
-    v1::ListJobsResponse resp;
-    auto ctx = c.context(true);
-    const auto st = c.stub.ListJobs(ctx.get(), req, &resp);
-    if (!st.ok()) return c.report(st);
-    stale.insert(stale.end(), resp.jobs().begin(), resp.jobs().end());
-    if (resp.next_page_token() == 0 || static_cast<int>(stale.size()) >= kMaxStaleListed) break;
-    req.set_page_token(resp.next_page_token());
-  }
+  if (const auto st = list_all_jobs(c.stub, [&c] { return c.context(true); }, req, stale, kMaxStaleListed); !st.ok())
+    return c.report(st);
   std::reverse(stale.begin(), stale.end());
   std::map<std::string, int> by_version;
   for (const auto& j : stale) ++by_version[j.physics_version().empty() ? "(none)" : j.physics_version()];
