@@ -26,18 +26,8 @@ done
 echo "== demd on $DEM_SERVER, database $db, preset $preset (log: demo-demd.log)"
 
 ctl() { "$bin/client/demctl" "$@"; }
-wait_sweep() {  # polls until every job of the sweep has ended, printing progress on change
-  local last=""
-  while :; do
-    local state
-    state=$(ctl --format json show --sweep "$1")
-    local line
-    line=$(echo "$state" | tr -d '\n ' | grep -o '"state_counts":{[^}]*}' || true)
-    [ "$line" != "$last" ] && echo "   sweep $1: $line" && last=$line
-    echo "$state" | tr -d '\n ' | grep -q '"done":true' && return 0
-    sleep 2
-  done
-}
+# One bar per sweep with done/running/queued and an ETA from the jobs' own progress.
+wait_sweep() { ctl watch --sweep "$1"; }
 seeds=${DEM_DEMO_SEEDS:-3}
 forces=${DEM_DEMO_FORCES:-0,5e-6}  # the ends of the seed's range (three levels: ~30 min at quick)
 echo "== submitting: repose and short feeder at adhesion $forces N, $seeds seeds each"
@@ -53,6 +43,10 @@ ctl results --sweep "$repose" --summary --columns repose_angle_deg,porosity,bulk
 echo
 echo "== short feeder: alpha = X/N and hold-up against adhesion (sweep $feeder; mean ± s.e. over seeds)"
 ctl results --sweep "$feeder" --summary --columns alpha_g_per_rev,feed_rate_g_s,holdup_g,porosity,bond_number
+echo
+ctl plot --sweep "$repose" --x adhesion_force --y repose_angle_deg --out demo-repose.html 2>/dev/null
+ctl plot --sweep "$feeder" --x adhesion_force --y alpha_g_per_rev --out demo-alpha.html 2>/dev/null
+echo "== plots (open in a browser): demo-repose.html (angle), demo-alpha.html (alpha), mean ± s.e. over seeds"
 echo
 echo "The seed (potato starch, 0 -> 5e-6 N): the angle and the porosity rise with adhesion and alpha falls."
 echo "The adhesion forces are the seed's, carried to the model's particle size at the seed's Bond number"

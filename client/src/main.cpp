@@ -11,6 +11,7 @@
 #include <cstdlib>
 #include <ctime>
 #include <fstream>
+#include <optional>
 #include <iostream>
 #include <sstream>
 #include <thread>
@@ -22,6 +23,7 @@
 #include "emulator_commands.hpp"
 #include "cli_checks.hpp"
 #include "job_pages.hpp"
+#include "plot.hpp"
 #include "output.hpp"
 
 namespace {
@@ -245,6 +247,37 @@ int print_results(Client& c, const Global& g, const v1::GetResultsRequest& req, 
   return code;
 }
 
+// Follows a sweep until every job has ended: a redrawn bar with ETA on a terminal; piped,
+// a line per change of the done count. Used by `sweep --wait` and `watch --sweep`.
+int watch_sweep(Client& c, const Global& g, int64_t sid) {
+  const bool tty = isatty(fileno(stderr)) != 0;
+  const auto started = std::chrono::steady_clock::now();
+  dem::client::BatchProgress progress;
+  int last_done = -1;
+  for (;;) {
+    std::vector<v1::Job> jobs;
+    v1::ListJobsRequest lr;
+    lr.set_sweep_id(sid);
+    if (const auto lst = dem::client::list_all_jobs(c.stub(), [&c] { return c.ctx(); }, lr, jobs); !lst.ok())
+      return report(lst, g);
+    if (jobs.empty()) {
+      std::cerr << "demctl: no sweep " << sid << " (or it has no jobs)\n";
+      return kExitNotFound;
+    }
+    progress.update(jobs, std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
+    if (tty) {
+      std::cerr << "\r\033[Kdemctl: sweep " << sid << " " << progress.line() << std::flush;
+    } else if (progress.done() != last_done) {
+      std::cerr << "demctl: sweep " << sid << ": " << progress.line(0) << "\n";
+    }
+    last_done = progress.done();
+    if (progress.done() == progress.total()) break;
+    std::this_thread::sleep_for(std::chrono::seconds(1));
+  }
+  if (tty) std::cerr << "\n";
+  return kExitOk;
+}
+
 // "key=value" -> params; unknown keys are refused locally, naming the key.
 bool apply_sets(const std::vector<std::string>& sets, v1::JobSpec& spec) {
   for (const auto& kv : sets) {
@@ -359,8 +392,11 @@ int main(int argc, char** argv) {
   auto* show = app.add_subcommand("show", "one job (or --sweep SID)");
   show->add_option("id", id);
   show->add_option("--sweep", sweep_id);
-  auto* watch_cmd = app.add_subcommand("watch", "follow a job's progress until it ends");
-  watch_cmd->add_option("id", id)->required();
+  auto* watch_cmd = app.add_subcommand("watch", "follow a job's (or with --sweep, a sweep's) progress until it ends");
+  int64_t watch_sweep_id = 0;
+  auto* watch_id = watch_cmd->add_option("id", id, "the job");
+  watch_cmd->add_option("--sweep", watch_sweep_id, "the sweep: one bar with done/running/queued and an ETA")
+      ->excludes(watch_id);
   auto* cancel = app.add_subcommand("cancel", "cancel a job (or --sweep SID)");
   cancel->add_option("id", id);
   cancel->add_option("--sweep", sweep_id);
@@ -392,6 +428,15 @@ int main(int argc, char** argv) {
   alpha->add_option("--sweep", sweep_id)->required();
   double significance = 0.05;
   alpha->add_option("--significance", significance, "of the free-intercept test")->capture_default_str();
+
+  auto* plot = app.add_subcommand("plot", "plot an observable of a sweep against a swept parameter (SVG or HTML)");
+  int64_t plot_sweep = 0;
+  std::string plot_x, plot_y, plot_dataset, plot_out;
+  plot->add_option("--sweep", plot_sweep, "the sweep")->required();
+  plot->add_option("--x", plot_x, "a swept parameter, e.g. rps")->required();
+  plot->add_option("--y", plot_y, "a result field, e.g. feed_rate_g_s, alpha_g_per_rev, repose_angle_deg")->required();
+  plot->add_option("--dataset", plot_dataset, "overlay this dataset's measured points (by name)");
+  plot->add_option("--out", plot_out, "FILE.svg or FILE.html (default: SVG on stdout)");
 
   // Measured data and the loop (docs/loop.md).
   auto* import_cmd = app.add_subcommand("import", "store a measured dataset (CSV, docs/measurements.md) on the server");
@@ -664,28 +709,7 @@ int main(int argc, char** argv) {
     }
     std::cerr << "demctl: sweep " << sid << ": " << resp.job_ids_size() << " jobs (" << resp.cached_count()
               << " from the database)\n";
-    // A redrawn bar with ETA on a terminal; piped, a line per change of the done count.
-    const bool tty = isatty(fileno(stderr)) != 0;
-    const auto started = std::chrono::steady_clock::now();
-    dem::client::BatchProgress progress;
-    int last_done = -1;
-    for (;;) {
-      std::vector<v1::Job> jobs;
-      v1::ListJobsRequest lr;
-      lr.set_sweep_id(sid);
-      if (const auto lst = dem::client::list_all_jobs(c.stub(), [&c] { return c.ctx(); }, lr, jobs); !lst.ok())
-        return report(lst, g);
-      progress.update(jobs, std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
-      if (tty) {
-        std::cerr << "\r\033[Kdemctl: sweep " << sid << " " << progress.line() << std::flush;
-      } else if (progress.done() != last_done) {
-        std::cerr << "demctl: sweep " << sid << ": " << progress.line(0) << "\n";
-      }
-      last_done = progress.done();
-      if (progress.done() == progress.total()) break;
-      std::this_thread::sleep_for(std::chrono::seconds(1));
-    }
-    if (tty) std::cerr << "\n";
+    if (const int rc = watch_sweep(c, g, sid); rc != kExitOk) return rc;
     v1::GetResultsRequest rr;
     rr.set_sweep_id(sid);
     return print_results(c, g, rr, axis_order);
@@ -767,7 +791,14 @@ int main(int argc, char** argv) {
     return kExitOk;
   }
 
-  if (*watch_cmd) return watch(c, g, id, stdout, nullptr);
+  if (*watch_cmd) {
+    if (watch_sweep_id > 0) return watch_sweep(c, g, watch_sweep_id);
+    if (id <= 0) {
+      std::cerr << "demctl: watch: give a job id or --sweep N\n";
+      return kExitUsage;
+    }
+    return watch(c, g, id, stdout, nullptr);
+  }
 
   if (*cancel) {
     if ((id == 0) == (sweep_id == 0)) return std::cerr << "demctl: cancel: give ID or --sweep SID\n", kExitUsage;
@@ -837,6 +868,42 @@ int main(int argc, char** argv) {
       return kExitOk;
     }
     return print_results(c, g, req, axes);
+  }
+
+  if (*plot) {
+    v1::GetResultsRequest req;
+    req.set_sweep_id(plot_sweep);
+    v1::GetResultsResponse resp;
+    auto ctx = c.ctx();
+    if (const auto st = c.stub().GetResults(ctx.get(), req, &resp); !st.ok()) return report(st, g);
+    std::optional<v1::Dataset> measured;
+    if (!plot_dataset.empty()) {
+      v1::GetDatasetRequest dr;
+      dr.set_name(plot_dataset);
+      measured.emplace();
+      auto dctx = c.ctx();
+      if (const auto st = c.stub().GetDataset(dctx.get(), dr, &*measured); !st.ok()) return report(st, g);
+    }
+    auto data = dem::client::sweep_plot(resp, plot_sweep, plot_x, plot_y, measured ? &*measured : nullptr);
+    if (!data.ok()) {
+      std::cerr << "demctl: plot: " << data.error().to_string() << "\n";
+      return kExitUsage;
+    }
+    const bool html = plot_out.size() >= 5 && plot_out.substr(plot_out.size() - 5) == ".html";
+    const std::string text = html ? dem::client::render_html(*data) : dem::client::render_svg(*data);
+    if (plot_out.empty()) {
+      std::cout << text;
+    } else {
+      std::ofstream out(plot_out, std::ios::trunc);
+      out << text;
+      if (!out) {
+        std::cerr << "demctl: plot: cannot write " << plot_out << "\n";
+        return kExitUsage;
+      }
+      std::cerr << "demctl: wrote " << plot_out << "\n";
+    }
+    for (const auto& n : data->notes) std::cerr << "demctl: plot: " << n << "\n";
+    return kExitOk;
   }
 
   if (*alpha) {

@@ -2,7 +2,8 @@
 # TLS, mutual TLS and tokens with certificates made at test time by openssl.
 add_executable(client_tests demctl_test.cpp tls_auth_test.cpp server_simulator_test.cpp
                             ${CMAKE_SOURCE_DIR}/client/src/server_simulator.cpp
-                            ${CMAKE_SOURCE_DIR}/client/src/output.cpp)
+                            ${CMAKE_SOURCE_DIR}/client/src/output.cpp
+                            ${CMAKE_SOURCE_DIR}/client/src/plot.cpp)
 target_include_directories(client_tests PRIVATE ${CMAKE_SOURCE_DIR}/client/src)
 target_link_libraries(client_tests PRIVATE dem_fake_executor dem_loop nlohmann_json::nlohmann_json SQLite::SQLite3 GTest::gtest
                                            GTest::gtest_main)
@@ -20,3 +21,8 @@ if(TARGET dem_jobs)
   add_dependencies(loop_e2e_tests demd demctl)
   gtest_discover_tests(loop_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900 LABELS "loop;e2e" ENVIRONMENT "${DEM_TEST_ENVIRONMENT}")
 endif()
+
+# demctl plot rendered by a real headless browser (skipped where chromium is missing).
+add_test(NAME plot_renders_in_a_browser
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/plot_in_browser.sh $<TARGET_FILE:demd_fake> $<TARGET_FILE:demctl>)
+set_tests_properties(plot_renders_in_a_browser PROPERTIES LABELS service TIMEOUT 180 SKIP_RETURN_CODE 77)

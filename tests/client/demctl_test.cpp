@@ -3,8 +3,10 @@
 #include <sqlite3.h>
 
 #include <fstream>
+#include <tuple>
 
 #include "output.hpp"
+#include "plot.hpp"
 #include "test_support.hpp"
 
 namespace dem::test {
@@ -125,6 +127,11 @@ TEST_F(DemctlTest, SweepResultsCsvAndAlphaJson) {
   const auto list = demctl("list --format json --kind short_feeder --limit 1");
   ASSERT_EQ(list.code, 0) << list.err;
   const int64_t sid = std::stoll(nlohmann::json::parse(list.out)["jobs"][0]["sweep_id"].get<std::string>());
+  // watch --sweep: one progress line per change when piped, ending at all done.
+  const auto w = demctl("watch --sweep " + std::to_string(sid));
+  EXPECT_EQ(w.code, 0) << w.err;
+  EXPECT_NE(w.err.find("6/6 done"), std::string::npos) << w.err;
+  EXPECT_EQ(demctl("watch --sweep 9999").code, 4);
 
   const auto alpha = demctl("alpha --sweep " + std::to_string(sid) + " --format json");
   ASSERT_EQ(alpha.code, 0) << alpha.err;
@@ -306,6 +313,74 @@ TEST(BatchProgress, EtaFromTheRateOfWorkSinceTheFirstLook) {
   EXPECT_NEAR(p.eta_s(), 5.0, 1e-9);  // 1 unit of work in 10 s, 0.5 left
   EXPECT_EQ(p.line(0), "3/4 done (1 failed), ETA 5s");
   EXPECT_EQ(p.line(8).substr(0, 10), "[#######.]");
+}
+
+}  // namespace
+}  // namespace dem::test
+
+namespace dem::test {
+namespace {
+
+// A replicate's result as GetResults returns it.
+v1::JobResultEntry plot_entry(const std::string& rps, const std::string& adhesion, double feed) {
+  v1::JobResultEntry e;
+  e.set_state(v1::JOB_STATE_SUCCEEDED);
+  (*e.mutable_sweep_point())["rps"] = rps;
+  (*e.mutable_sweep_point())["adhesion_force"] = adhesion;
+  auto* s = e.mutable_result()->add_scalars();
+  s->set_name("feed_rate_g_s");
+  s->set_value(feed);
+  s->set_unit("g/s");
+  return e;
+}
+
+TEST(Plot, MeansAndStandardErrorsPerSweptValueAndALinePerOtherValue) {
+  v1::GetResultsResponse r;
+  for (const auto& [rps, f, feed] : std::vector<std::tuple<const char*, const char*, double>>{
+           {"0.4", "0", 4.0}, {"0.4", "0", 6.0}, {"0.8", "0", 9.0}, {"0.4", "1e-06", 3.0}, {"0.8", "1e-06", 7.0}})
+    *r.add_entries() = plot_entry(rps, f, feed);
+  v1::JobResultEntry failed;
+  failed.set_state(v1::JOB_STATE_FAILED);
+  (*failed.mutable_sweep_point())["rps"] = "0.8";
+  *r.add_entries() = failed;
+  v1::Dataset lab;
+  lab.set_name("lab");
+  auto* m = lab.add_measurements();
+  m->set_observable("feed_rate_g_s");
+  m->set_rps(0.6);
+  m->set_value(5.5);
+  m->set_uncertainty(0.3);
+
+  auto plot = client::sweep_plot(r, 4, "rps", "feed_rate_g_s", &lab);
+  ASSERT_TRUE(plot.ok()) << plot.error().to_string();
+  ASSERT_EQ(plot->series.size(), 3u);
+  const auto& zero = plot->series[0];
+  EXPECT_EQ(zero.name, "adhesion_force=0");
+  ASSERT_EQ(zero.x.size(), 2u);
+  EXPECT_DOUBLE_EQ(zero.y[0], 5.0);
+  EXPECT_DOUBLE_EQ(zero.err[0], 1.0);  // sd sqrt(2) over sqrt(2) replicates
+  EXPECT_EQ(zero.n[0], 2);
+  EXPECT_DOUBLE_EQ(zero.err[1], 0.0);  // one replicate: no bar
+  EXPECT_EQ(plot->series[1].name, "adhesion_force=1e-06");
+  EXPECT_TRUE(plot->series[2].measured);
+  EXPECT_DOUBLE_EQ(plot->series[2].x[0], 0.6);
+  EXPECT_EQ(plot->y_label, "feed_rate_g_s (g/s)");
+  bool failed_said = false;
+  for (const auto& n : plot->notes) failed_said |= n.find("1 failed job") != std::string::npos;
+  EXPECT_TRUE(failed_said);
+
+  const std::string svg = client::render_svg(*plot);
+  auto count = [&](const std::string& what) {
+    size_t n = 0;
+    for (size_t at = svg.find(what); at != std::string::npos; at = svg.find(what, at + 1)) ++n;
+    return n;
+  };
+  EXPECT_EQ(count("class=\"point\""), 5u);
+  EXPECT_EQ(count("class=\"errorbar\""), 2u);  // the two-replicate mean and the measured point
+  EXPECT_EQ(count("<polyline"), 2u);
+
+  EXPECT_EQ(client::sweep_plot(r, 4, "pitch", "feed_rate_g_s").error().field, "x");
+  EXPECT_EQ(client::sweep_plot(r, 4, "rps", "hold_up_g").error().field, "y");
 }
 
 }  // namespace
