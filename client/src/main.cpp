@@ -230,13 +230,15 @@ void warn_stale(const v1::GetResultsResponse& resp) {
 }
 
 int print_results(Client& c, const Global& g, const v1::GetResultsRequest& req, const std::vector<std::string>& axes,
-                  bool* any_failed = nullptr) {
+                  bool* any_failed = nullptr, const std::vector<std::string>& columns = {}, bool all = false) {
   v1::GetResultsResponse resp;
   auto ctx = c.ctx();
   const auto st = c.stub().GetResults(ctx.get(), req, &resp);
   if (!st.ok()) return report(st, g);
   if (g.fmt() == Format::kJson)
     print_json(dem::client::results_json(resp));
+  else if (g.fmt() == Format::kTable)
+    std::cout << dem::client::render(dem::client::readable_results_table(resp, axes, columns, all), g.fmt());
   else
     std::cout << dem::client::render(dem::client::results_table(resp, axes), g.fmt());
   int code = kExitOk;
@@ -408,7 +410,9 @@ int main(int argc, char** argv) {
   bool summary = false;
   std::vector<std::string> summary_columns;
   results->add_flag("--summary", summary, "with --sweep: one row per point, mean ± standard error over its replicates");
-  results->add_option("--columns", summary_columns, "with --summary: the result fields to show, a,b,c (default: all)")
+  bool all_columns = false;
+  results->add_flag("--all", all_columns, "table: every result field (default: the seed's outputs of the job kind)");
+  results->add_option("--columns", summary_columns, "the result fields to show, a,b,c (table default: the seed's outputs; --summary: all)")
       ->delimiter(',');
   dem::client::RecheckOptions recheck_opt;
   auto* recheck = app.add_subcommand(
@@ -867,7 +871,7 @@ int main(int argc, char** argv) {
       }
       return kExitOk;
     }
-    return print_results(c, g, req, axes);
+    return print_results(c, g, req, axes, nullptr, summary_columns, all_columns);
   }
 
   if (*plot) {

@@ -177,6 +177,109 @@ Table results_table(const v1::GetResultsResponse& r, const std::vector<std::stri
   return t;
 }
 
+namespace {
+
+std::string sig4_text(double v) {
+  if (std::isnan(v)) return "nan";
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.4g", v);
+  return buf;
+}
+
+// A swept value as text, shortened to 4 significant digits when it is a number.
+std::string short_value(const std::string& text) {
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  return !text.empty() && end != nullptr && *end == '\0' ? sig4_text(v) : text;
+}
+
+// The result field holding a field's standard error, if the jobs report one.
+std::string stderr_field(const std::string& name) {
+  if (name == "alpha_g_per_rev") return "alpha_stderr_g_per_rev";
+  if (name == "feed_rate_g_s") return "feed_rate_stderr_g_s";
+  if (name == "repose_angle_deg") return "repose_angle_spread_deg";
+  return "";
+}
+
+}  // namespace
+
+Table readable_results_table(const v1::GetResultsResponse& r, const std::vector<std::string>& axis_order,
+                             const std::vector<std::string>& columns, bool all) {
+  std::vector<std::string> axes = axis_order;
+  std::set<std::string> known(axes.begin(), axes.end());
+  std::vector<std::string> present;
+  std::set<std::string> seen;
+  std::map<std::string, std::string> units;
+  for (const auto& e : r.entries()) {
+    std::vector<std::string> keys;
+    for (const auto& [k, v] : e.sweep_point()) keys.push_back(k);
+    std::sort(keys.begin(), keys.end());
+    for (const auto& k : keys)
+      if (known.insert(k).second) axes.push_back(k);
+    for (const auto& s : e.result().scalars()) {
+      units[s.name()] = s.unit();
+      if (seen.insert(s.name()).second) present.push_back(s.name());
+    }
+  }
+  // The seed's outputs first: what the lab compares with its measurements.
+  static const std::vector<std::string> kDefault = {"repose_angle_deg", "porosity",  "bulk_density_kg_m3",
+                                                    "alpha_g_per_rev",  "feed_rate_g_s", "holdup_g",
+                                                    "froude"};
+  std::vector<std::string> shown;
+  if (!columns.empty()) {
+    shown = columns;
+  } else if (all) {
+    shown = present;
+  } else {
+    for (const auto& c : kDefault)
+      if (seen.count(c)) shown.push_back(c);
+  }
+  // A standard error shown with its value is not a column of its own as well.
+  std::set<std::string> merged;
+  for (const auto& c : shown)
+    if (const auto se = stderr_field(c); !se.empty() && seen.count(se)) merged.insert(se);
+
+  Table t;
+  t.header = {"job", "state", "rep"};
+  t.header.insert(t.header.end(), axes.begin(), axes.end());
+  std::vector<std::string> cols;
+  for (const auto& c : shown) {
+    if (merged.count(c)) continue;
+    cols.push_back(c);
+    const auto u = units.find(c);
+    const bool spread = stderr_field(c) == "repose_angle_spread_deg" && merged.count("repose_angle_spread_deg");
+    t.header.push_back(c + (u != units.end() && !u->second.empty() && u->second != "-" && u->second != "1"
+                                ? " [" + u->second + "]"
+                                : "") +
+                       (spread ? " ± spread" : merged.count(stderr_field(c)) ? " ± s.e." : ""));
+  }
+  t.header.push_back("error");
+  for (const auto& e : r.entries()) {
+    std::vector<std::string> row = {std::to_string(e.job_id()), server::state_name(e.state()),
+                                    std::to_string(e.replicate())};
+    for (const auto& a : axes) {
+      auto it = e.sweep_point().find(a);
+      row.push_back(it == e.sweep_point().end() ? "" : short_value(it->second));
+    }
+    std::map<std::string, double> values;
+    for (const auto& s : e.result().scalars()) values[s.name()] = s.value();
+    for (const auto& c : cols) {
+      auto it = values.find(c);
+      if (it == values.end()) {
+        row.push_back("");
+        continue;
+      }
+      std::string cell = sig4_text(it->second);
+      if (const auto se = values.find(stderr_field(c)); se != values.end() && merged.count(se->first))
+        cell += " ± " + sig4_text(se->second);
+      row.push_back(cell);
+    }
+    row.push_back(e.error().message().substr(0, 80));
+    t.rows.push_back(std::move(row));
+  }
+  return t;
+}
+
 Table summary_table(const v1::GetResultsResponse& r, const std::vector<std::string>& axis_order,
                     const std::vector<std::string>& columns, bool human) {
   std::vector<std::string> axes = axis_order;

@@ -41,6 +41,13 @@ class BatchProgress {
 };
 
 Table results_table(const v1::GetResultsResponse& r, const std::vector<std::string>& axis_order);
+// The same jobs for a person to read: 4 significant digits, units in the header, a
+// standard error in the cell of its value ("13.64 ± 0.028"), and by default only the
+// seed's outputs of the job kind (heap: angle, its spread, porosity, bulk density; feeder:
+// alpha, feed rate, hold-up, Froude number). `columns` picks the result fields instead,
+// `all` shows every one. csv and json keep results_table's full precision.
+Table readable_results_table(const v1::GetResultsResponse& r, const std::vector<std::string>& axis_order,
+                             const std::vector<std::string>& columns, bool all);
 // One row per sweep point: over its succeeded replicates, each column's mean, its
 // standard error (sd/√n) and n; `columns` empty: every scalar. `human`: 4 significant
 // digits and "mean ± se" in one cell (csv keeps full precision in separate columns).

@@ -385,3 +385,44 @@ TEST(Plot, MeansAndStandardErrorsPerSweptValueAndALinePerOtherValue) {
 
 }  // namespace
 }  // namespace dem::test
+
+namespace dem::test {
+namespace {
+
+// Tables for people: the seed's outputs first, units in the header, 4 significant digits,
+// the standard error in its value's cell; csv keeps every field at full precision.
+TEST(ReadableResults, SeedOutputsWithUnitsAndFourDigits) {
+  v1::GetResultsResponse r;
+  auto* e = r.add_entries();
+  e->set_job_id(7);
+  e->set_state(v1::JOB_STATE_SUCCEEDED);
+  (*e->mutable_sweep_point())["rps"] = "0.43818181818181823";
+  for (const auto& [name, value, unit] : std::vector<std::tuple<const char*, double, const char*>>{
+           {"feed_rate_g_s", 5.977691662835155, "g/s"}, {"feed_rate_stderr_g_s", 0.012180898571916414, "g/s"},
+           {"alpha_g_per_rev", 13.642034915183961, "g/rev"}, {"alpha_stderr_g_per_rev", 0.0278, "g/rev"},
+           {"torque_n_m", 0.0627, "N m"}}) {
+    auto* s = e->mutable_result()->add_scalars();
+    s->set_name(name);
+    s->set_value(value);
+    s->set_unit(unit);
+  }
+  const auto t = client::readable_results_table(r, {"rps"}, {}, false);
+  const std::vector<std::string> header = {"job", "state", "rep", "rps", "alpha_g_per_rev [g/rev] ± s.e.",
+                                           "feed_rate_g_s [g/s] ± s.e.", "error"};
+  EXPECT_EQ(t.header, header);
+  ASSERT_EQ(t.rows.size(), 1u);
+  EXPECT_EQ(t.rows[0][3], "0.4382");
+  EXPECT_EQ(t.rows[0][4], "13.64 ± 0.0278");
+  EXPECT_EQ(t.rows[0][5], "5.978 ± 0.01218");
+  const auto every = client::readable_results_table(r, {"rps"}, {}, true);
+  EXPECT_NE(std::find(every.header.begin(), every.header.end(), "torque_n_m [N m]"), every.header.end());
+  const auto picked = client::readable_results_table(r, {"rps"}, {"torque_n_m"}, false);
+  EXPECT_EQ(picked.header[4], "torque_n_m [N m]");
+  EXPECT_EQ(picked.rows[0][4], "0.0627");
+  // csv: full precision, every field.
+  const auto csv = client::results_table(r, {"rps"});
+  EXPECT_NE(std::find(csv.rows[0].begin(), csv.rows[0].end(), "13.642034915183961"), csv.rows[0].end());
+}
+
+}  // namespace
+}  // namespace dem::test
