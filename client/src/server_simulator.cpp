@@ -1,5 +1,8 @@
 #include "server_simulator.hpp"
 
+#include "job_pages.hpp"
+#include "output.hpp"
+
 #include "dem/server/params_text.hpp"
 
 #include <chrono>
@@ -169,28 +172,23 @@ Status ServerSimulator::submit_all(const loop::SimRequest& request, const std::v
 
 Status ServerSimulator::wait(const std::vector<Submitted>& sweeps, const std::string& stage) {
   int last_done = -1;
+  const auto started = std::chrono::steady_clock::now();
+  BatchProgress progress;  // done/running/queued and an ETA from the jobs' own progress
   for (;;) {
-    int done = 0, total = 0;
-    bool all = true;
+    std::vector<v1::Job> jobs;
     for (const auto& s : sweeps) {
-      v1::GetSweepRequest gr;
-      gr.set_id(s.sweep_id);
-      v1::Sweep sw;
-      auto ctx = context_();
-      const auto st = stub_.GetSweep(ctx.get(), gr, &sw);
-      if (!st.ok()) return from_status(st, "following sweep " + std::to_string(s.sweep_id));
-      for (const char* k : {"SUCCEEDED", "FAILED", "CANCELLED"})
-        if (auto it = sw.state_counts().find(k); it != sw.state_counts().end()) done += it->second;
-      total += sw.job_count();
-      all = all && sw.done();
+      v1::ListJobsRequest lr;
+      lr.set_sweep_id(s.sweep_id);
+      if (const auto st = list_all_jobs(stub_, context_, lr, jobs); !st.ok())
+        return from_status(st, "following sweep " + std::to_string(s.sweep_id));
     }
-    if (opt_.progress && done != last_done) {
-      *opt_.progress << "loop: " << (stage.empty() ? "batch" : stage) << ": " << done << "/" << total
-                     << " runs done\n";
+    progress.update(jobs, std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
+    if (opt_.progress && progress.done() != last_done) {
+      *opt_.progress << "loop: " << (stage.empty() ? "batch" : stage) << ": " << progress.line(0) << "\n";
       opt_.progress->flush();
-      last_done = done;
+      last_done = progress.done();
     }
-    if (all) return {};
+    if (progress.done() == progress.total()) return {};
     std::this_thread::sleep_for(std::chrono::duration<double>(opt_.poll_s));
   }
 }

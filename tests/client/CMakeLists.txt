@@ -3,7 +3,8 @@
 add_executable(client_tests demctl_test.cpp tls_auth_test.cpp server_simulator_test.cpp
                             ${CMAKE_SOURCE_DIR}/client/src/server_simulator.cpp
                             ${CMAKE_SOURCE_DIR}/client/src/output.cpp
-                            ${CMAKE_SOURCE_DIR}/client/src/plot.cpp)
+                            ${CMAKE_SOURCE_DIR}/client/src/plot.cpp
+                            ${CMAKE_SOURCE_DIR}/client/src/job_pages.cpp)
 target_include_directories(client_tests PRIVATE ${CMAKE_SOURCE_DIR}/client/src)
 target_link_libraries(client_tests PRIVATE dem_fake_executor dem_loop nlohmann_json::nlohmann_json SQLite::SQLite3 GTest::gtest
                                            GTest::gtest_main)
