@@ -314,11 +314,7 @@ Table summary_table(const v1::GetResultsResponse& r, const std::vector<std::stri
     for (const auto& s : e.result().scalars())
       if (std::isfinite(s.value())) by_name[s.name()].push_back(s.value());
   }
-  auto sig4 = [](double v) {
-    char buf[32];
-    std::snprintf(buf, sizeof buf, "%.4g", v);
-    return std::string(buf);
-  };
+  const auto sig4 = sig4_text;
   Table t;
   t.header = axes;
   t.header.push_back("n");

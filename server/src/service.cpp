@@ -155,17 +155,14 @@ std::string wire_message(const std::string& text) {
   std::string out;
   size_t i = 0;
   while (i < text.size() && out.size() < kMaxErrorMessageBytes) {
-    const auto c = static_cast<unsigned char>(text[i]);
-    size_t len = c < 0x80 ? 1 : (c >> 5) == 0x6 ? 2 : (c >> 4) == 0xE ? 3 : (c >> 3) == 0x1E ? 4 : 0;
-    bool valid = len > 0 && i + len <= text.size();
-    for (size_t k = 1; valid && k < len; ++k) valid = (static_cast<unsigned char>(text[i + k]) & 0xC0) == 0x80;
-    if (valid && len == 1 && (c < 0x20 || c == 0x7F)) valid = false;
-    if (valid) {
+    char32_t cp = 0;
+    const size_t len = dem::text::utf8_sequence(text, i, cp);  // 0: not UTF-8
+    if (len > 0 && cp >= 0x20 && cp != 0x7F) {
       out.append(text, i, len);
       i += len;
     } else {
       char esc[8];
-      std::snprintf(esc, sizeof esc, "\\x%02X", c);
+      std::snprintf(esc, sizeof esc, "\\x%02X", static_cast<unsigned char>(text[i]));
       out += esc;
       ++i;
     }
