@@ -2,11 +2,11 @@
 # The main job on the embedded default: builds the project (scripts/setup.sh), starts demd
 # on a local SQLite file (loopback, no TLS or tokens: a single-user local set-up), and
 # repeats the seed's central experiment: the angle of repose, the heap's porosity and the
-# short feeder's alpha = X/N at the ends of the seed's adhesion range, 0 and 5e-6 N, three seeds
-# each, printed as mean ± standard error over the seeds. Stops the server it started.
+# short feeder's alpha = X/N without adhesion and at 1e-6 N (the seed's angles rose over
+# 0 .. 1e-6 N), three seeds each, printed as mean ± standard error over the seeds. Stops the server it started.
 #   DEM_DEMO_PRESET=quick (default, ~20 min on 2 cores) | test (seconds, the machinery
 #   only: its 6 mm particles are not physics) | paper (hours)
-#   DEM_DEMO_DB=demo.db  DEM_DEMO_PORT=50561  DEM_DEMO_SEEDS=3  DEM_DEMO_FORCES=0,5e-6
+#   DEM_DEMO_DB=demo.db  DEM_DEMO_PORT=50561  DEM_DEMO_SEEDS=3  DEM_DEMO_FORCES=0,1e-6
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
@@ -29,7 +29,7 @@ ctl() { "$bin/client/demctl" "$@"; }
 # One bar per sweep with done/running/queued and an ETA from the jobs' own progress.
 wait_sweep() { ctl watch --sweep "$1"; }
 seeds=${DEM_DEMO_SEEDS:-3}
-forces=${DEM_DEMO_FORCES:-0,5e-6}  # the ends of the seed's range (three levels: ~30 min at quick)
+forces=${DEM_DEMO_FORCES:-0,1e-6}  # each further level adds about 10 min at quick
 echo "== submitting: repose and short feeder at adhesion $forces N, $seeds seeds each"
 repose=$(ctl sweep repose --preset "$preset" --vary adhesion_force=$forces --replicates "$seeds")
 feeder=$(ctl sweep short_feeder --preset "$preset" --vary adhesion_force=$forces --replicates "$seeds")
@@ -48,6 +48,7 @@ ctl plot --sweep "$repose" --x adhesion_force --y repose_angle_deg --out demo-re
 ctl plot --sweep "$feeder" --x adhesion_force --y alpha_g_per_rev --out demo-alpha.html 2>/dev/null
 echo "== plots (open in a browser): demo-repose.html (angle), demo-alpha.html (alpha), mean ± s.e. over seeds"
 echo
-echo "The seed (potato starch, 0 -> 5e-6 N): the angle and the porosity rise with adhesion and alpha falls."
-echo "The adhesion forces are the seed's, carried to the model's particle size at the seed's Bond number"
-echo "(adhesion_scaling=bond); bond_number is F_adh/(m g). A reduced-scale model: see docs/jobs.md."
+echo "The seed (potato starch, 0 -> 1e-6 N): the angle and the porosity rise with adhesion and alpha falls."
+echo "The adhesion forces are the real grains', carried to the model's particles with the contact area so that"
+echo "the bed's cohesive stress is the powder's (adhesion_scaling=area); bond_number is F_adh/(m g) of a model"
+echo "particle. A reduced-scale model: see docs/jobs.md."

@@ -72,10 +72,11 @@ Experiment experiment_of(const Measurement& m) {
 
 std::vector<EmulatorInput> default_emulator_inputs() {
   return {
-      {"adhesion_force", true, 1e-8, 3e-5, "N", false,
-       "particle-particle adhesion at the reference diameter (Bond numbers about 0 to 1.1)"},
+      {"adhesion_force", true, 1e-8, 2e-6, "N", false,
+       "particle-particle adhesion of the real grains, carried to the model by adhesion_scaling "
+       "(area: Bond numbers about 0.2 to 41 at quick)"},
       {"rolling_friction", false, 0.0, 0.4, "-", false, "EPSD rolling resistance mu_r (Ai et al. 2011)"},
-      {"wall_adhesion_force", true, 1e-8, 3e-5, "N", false, "particle-wall adhesion, its own value"},
+      {"wall_adhesion_force", true, 1e-8, 2e-6, "N", false, "particle-wall adhesion, its own value"},
       {"friction_pp", false, 0.2, 0.8, "-", false, "particle-particle Coulomb friction"},
       {"size_spread", false, 0.0, 0.2, "-", false, "lognormal size distribution, sigma of ln d"},
       {"rps", false, 0.4, 0.82, "rev/s", true, "screw speed of the real machine (the lab's range)"},

@@ -48,7 +48,7 @@ TEST(Emulator, DesignGrowsAsAPrefixAndReposeHasNoSpeed) {
   EXPECT_EQ(repose[0].params.at("adhesion_force"), a[0].params.at("adhesion_force"));
   // Point 1 is 1/2, 1/3, 1/5 of the first three axes: the log-centre of the adhesion
   // range, a fifth of the way up the speed's.
-  EXPECT_NEAR(std::log10(a[0].params.at("adhesion_force")), 0.5 * (std::log10(1e-8) + std::log10(3e-5)), 1e-12);
+  EXPECT_NEAR(std::log10(a[0].params.at("adhesion_force")), 0.5 * (std::log10(1e-8) + std::log10(2e-6)), 1e-12);
   EXPECT_DOUBLE_EQ(a[0].params.at("rolling_friction"), 0.4 / 3);
   EXPECT_DOUBLE_EQ(a[0].params.at("rps"), 0.4 + 0.2 * 0.42);
   // Rolling resistance runs as EPSD.
@@ -75,7 +75,7 @@ EmulatorData simulated(int points, int replicates, std::uint64_t rng_seed, doubl
   std::mt19937_64 rng(rng_seed);
   std::normal_distribution<double> z;
   for (auto run : d.design_runs(Experiment::kRepose)) {
-    const double u0 = (std::log10(run.params["adhesion_force"]) + 8) / (std::log10(3e-5) + 8);
+    const double u0 = (std::log10(run.params["adhesion_force"]) + 8) / (std::log10(2e-6) + 8);
     const double u1 = run.params["rolling_friction"] / 0.4;
     run.state = "succeeded";
     run.physics_version = "p";
@@ -135,7 +135,7 @@ TEST(Emulator, AnUnresolvedTruthShowsInTheErrorTable) {
   std::mt19937_64 rng(5);
   std::normal_distribution<double> z;
   for (auto& r : d.runs) {
-    const double u0 = (std::log10(r.params["adhesion_force"]) + 8) / (std::log10(3e-5) + 8);
+    const double u0 = (std::log10(r.params["adhesion_force"]) + 8) / (std::log10(2e-6) + 8);
     r.observables["repose_angle_deg"] = 20 + 30 * std::sin(60 * u0) + 0.1 * z(rng);
   }
   auto em = Emulator::fit(d);
@@ -163,7 +163,7 @@ TEST(Emulator, AnswersTheLoopAsASimulator) {
   SimRequest req;
   SimPoint p;
   p.experiment = Experiment::kRepose;
-  p.params = {{"adhesion_force", std::pow(10.0, -8 + 0.3 * (std::log10(3e-5) + 8))}, {"rolling_friction", 0.2}};
+  p.params = {{"adhesion_force", std::pow(10.0, -8 + 0.3 * (std::log10(2e-6) + 8))}, {"rolling_friction", 0.2}};
   req.points = {p};
   req.seeds = {1, 2, 3};
   auto out = sim.evaluate(req);

@@ -18,7 +18,7 @@ using namespace dem::loop;
 
 namespace {
 
-double unit_adhesion(double f) { return (std::log10(f) + 8) / (std::log10(3e-5) + 8); }
+double unit_adhesion(double f) { return (std::log10(f) + 8) / (std::log10(2e-6) + 8); }
 
 double world(const std::string& obs, double f, double mu_r, double rps) {
   const double a = unit_adhesion(f), r = mu_r / 0.4;

@@ -17,7 +17,7 @@ using namespace dem::loop;
 
 namespace {
 
-double unit_log(double f) { return (std::log10(f) + 8) / (std::log10(3e-5) + 8); }
+double unit_log(double f) { return (std::log10(f) + 8) / (std::log10(2e-6) + 8); }
 
 // Hidden inputs of the world besides the per-level adhesion.
 struct Hidden {
@@ -78,7 +78,7 @@ Dataset dataset(const Hidden& h, std::uint64_t seed) {
   std::normal_distribution<double> z;
   for (int l = 0; l < 5; ++l) {
     const double f = std::pow(10.0, -7.0 + 0.4 * l);
-    const double fw = std::min(3e-5, f * std::pow(10.0, h.wall_ratio_log));
+    const double fw = std::min(2e-6, f * std::pow(10.0, h.wall_ratio_log));
     for (const auto& [obs, u] : {std::pair<const char*, double>{"repose_angle_deg", 2.0}, {"porosity", 0.01},
                                  {"alpha_short", 0.3}}) {
       Measurement m;

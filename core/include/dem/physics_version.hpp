@@ -10,7 +10,9 @@ namespace dem {
 
 // History (the newest last): "2026.12-a" the contact law averaged over the step where a
 // contact begins or ends, damping solved for the integrator, clamped dashpot and Bond
-// scaling of adhesion by default (issue 17). Earlier results carry no physics version.
-inline constexpr const char* kPhysicsVersion = "2026.12-a";
+// scaling of adhesion by default (issue 17). "2026.12-b" adhesion carried to the model's
+// size by the contact area (cohesive stress kept, `adhesion_scaling = area`) by default.
+// Earlier results carry no physics version.
+inline constexpr const char* kPhysicsVersion = "2026.12-b";
 
 }  // namespace dem

@@ -23,11 +23,12 @@ Result<Model> make_model(const v1::Params& p) {
   m.diameter = p.particle_diameter();
   m.coarse_grain_ratio = p.particle_diameter() / p.real_particle_diameter();
   // Coarse-graining of the constant adhesion force (an explicit, recorded choice): with
-  // the particle weight from the size the forces are given at ("bond", the default,
-  // (d_model/adhesion_reference_diameter)^3: the Bond number F_adh / m g of the seed's
-  // model particles at any model size), as given ("none", what the seed did at its
-  // size), with the contact area from the real powder ("area", (d_model/d_real)^2, keeps
-  // the adhesive stress) or with its weight ("volume", ^3, the real powder's Bond number).
+  // the contact area from the real powder ("area", the default, (d_model/d_real)^2: the
+  // bulk cohesive stress ~ F/d^2, hence the flow index, is the real powder's), as given
+  // ("none", what the seed did at its size), with the particle weight at the size the
+  // forces are given for ("bond", (d_model/adhesion_reference_diameter)^3: the Bond number
+  // F_adh / m g of the seed's model particles) or with the real powder's weight ("volume",
+  // ^3, the real powder's Bond number). docs/physics.md gives the reasons.
   const std::string& scaling = p.adhesion_scaling();
   m.adhesion_factor = scaling == "bond"     ? std::pow(p.particle_diameter() / p.adhesion_reference_diameter(), 3)
                       : scaling == "area"   ? std::pow(m.coarse_grain_ratio, 2)

@@ -10,8 +10,8 @@
 // Phases: "pouring" until the heap overflows (over a check interval, at least
 // overflow_fraction of the mass poured has fallen off the table, twice running, once the
 // table holds at least a thin heap), or max_particles were poured, or sim_time passed;
-// "settling" until the kinetic energy per particle falls below settle_kinetic_energy x
-// m g d (or settle_time_max passed); when settling begins, the particles still in the
+// "settling" until 99 % of the particles have a kinetic energy below settle_kinetic_energy
+// x m g d (or settle_time_max passed); when settling begins, the particles still in the
 // funnel are taken away (the feed stops). Then the angle (analysis::measure_repose_angle) and
 // the heap core's packing (analysis::heap_core_packing) are measured on the particles on
 // the table below the funnel outlet.
@@ -34,6 +34,13 @@ constexpr double kCheckInterval = 0.05;    // s between overflow checks
 constexpr int kOverflowChecksInARow = 2;
 constexpr int kPourAttempts = 20;
 constexpr std::int64_t kEnergyEvery = 50;  // steps between kinetic-energy checks while settling
+// The heap has settled when this fraction of its particles is below the energy threshold.
+// A quantile, not the mean: without rolling resistance a few particles swing for ever on
+// an adhesive contact or rattle in a cage (at Bond number 21, 1 % of the particles carried
+// half the mean energy seconds after the heap stood still). Not a lower one: 0.1 s after
+// the pour the top 5 % of quick heaps were still running down the flank (mean energy
+// 50-100 times the threshold while the 95 % quantile was below it).
+constexpr double kSettledQuantile = 0.99;
 // The overflow check starts once the table holds a heap of at least this angle (tan of it,
 // as a particle count for a cone of the table's radius): before that, particles rolling
 // off a thin first layer would look like an overflow.
@@ -197,9 +204,23 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
   guard.set_phase(phase);
   auto save = [&]() { return write_job_checkpoint(control.checkpoint_path, state_json(guard.total_wall_seconds()), sys); };
   // Kinetic energy per particle in units of m g d (m of the mean particle).
+  const double energy_unit = model->particle_mass * kGravity * d;
   auto kinetic_rel = [&]() {
     const double n = double(sys.live_particles());
-    return n > 0 ? sys.kinetic_energy() / n / (model->particle_mass * kGravity * d) : 0.0;
+    return n > 0 ? sys.kinetic_energy() / n / energy_unit : 0.0;
+  };
+  // The kSettledQuantile quantile of the particles' own kinetic energies, in m g d.
+  std::vector<double> energies;
+  auto kinetic_quantile_rel = [&]() {
+    const Particles& pa = sys.particles();
+    energies.clear();
+    for (std::size_t i = 0; i < pa.size(); ++i)
+      if (pa.inv_mass[i] != 0)
+        energies.push_back(0.5 * pa.mass[i] * pa.v[i].squaredNorm() + 0.5 / pa.inv_inertia[i] * pa.w[i].squaredNorm());
+    if (energies.empty()) return 0.0;
+    const auto k = energies.begin() + std::ptrdiff_t(kSettledQuantile * double(energies.size() - 1));
+    std::nth_element(energies.begin(), k, energies.end());
+    return *k / energy_unit;
   };
   guard.report(sys);
 
@@ -241,7 +262,7 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
         }
       }
     } else if (phase == "settling" && sys.step_count() % kEnergyEvery == 0) {
-      ke_rel = kinetic_rel();
+      ke_rel = kinetic_quantile_rel();
       if (ke_rel < p.settle_kinetic_energy() || sys.time() >= pour_end + p.settle_time_max() - 0.5 * dt) {
         settle_end = sys.time();
         phase = "done";
@@ -320,7 +341,8 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
   add_scalar(r, "settle_time_s", settle_end - pour_end, "s");
   add_scalar(r, "funnel_removed_particles", double(funnel_removed), "1");
   add_scalar(r, "settled", ke_rel >= 0 && ke_rel < p.settle_kinetic_energy() ? 1.0 : 0.0, "1");
-  add_scalar(r, "kinetic_energy_rel", ke_rel, "1");
+  add_scalar(r, "kinetic_energy_rel", kinetic_rel(), "1");
+  add_scalar(r, "kinetic_energy_p99_rel", ke_rel, "1");
   add_scalar(r, "heap_apex_height_m", have_heap ? heap.mean_intercept : std::nan(""), "m");
   add_scalar(r, "coarse_grain_ratio", model->coarse_grain_ratio, "1");
   add_scalar(r, "bond_number", model->bond_number_pp, "1");
@@ -339,7 +361,7 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
                   " mm above the table, top " + fmt(p.funnel_top_diameter() * 1e3) + " mm, walls 30 deg from vertical");
   notes.push_back(std::to_string(funnel_removed) + " particles still in the funnel when the pour stopped were taken away");
   notes.push_back("pour stopped at t = " + fmt(pour_end) + " s: " + stop_reason + "; settled to kinetic energy " +
-                  fmt(ke_rel) + " m g d per particle at t = " + fmt(settle_end) + " s");
+                  fmt(ke_rel) + " m g d or less on 99 % of the particles at t = " + fmt(settle_end) + " s");
   if (!(ke_rel < p.settle_kinetic_energy())) notes.push_back("the heap did not reach the settling threshold within settle_time_max");
   out.wall_seconds = guard.total_wall_seconds();
   out.sim_time = sys.time();

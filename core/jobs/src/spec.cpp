@@ -48,7 +48,7 @@ constexpr Default kCommon[] = {
     {"real_particle_diameter", "4.54e-05"},
     // The seed's forces are those of its 1.4982 mm model particles: kept at their Bond
     // number at any model size (docs/physics.md, "Adhesion at the model's size").
-    {"adhesion_scaling", "bond"},
+    {"adhesion_scaling", "area"},
     {"adhesion_reference_diameter", "0.0014982"},
     // Of π√(m*/k): h = dt ω0 = 0.19, the step the jobs took before the dashpot was clamped
     // (0.05 of the unclamped contact time), about 10 steps a contact at e = 0.1.
@@ -108,8 +108,9 @@ const std::vector<PresetValues>& presets() {
        {{"table_diameter", "0.09"}, {"funnel_outlet_diameter", "0.018"}, {"funnel_top_diameter", "0.054"},
         {"funnel_height", "0.09"}, {"pour_rate", "4000"}, {"max_particles", "8000"}, {"sim_time", "2"},
         // A heap of spheres without rolling resistance creeps for long after the pour:
-        // 0.5 s left all three quick seeds above the threshold (kinetic energy 2e-4 to
-        // 1.5e-3 m g d), 1.5 s settled one and brought the others to 1.3e-4 and 2.4e-4.
+        // 0.5 s left all three quick seeds above a threshold on the mean kinetic energy
+        // (2e-4 to 1.5e-3 m g d), 1.5 s settled one and brought the others to 1.3e-4 and
+        // 2.4e-4 (the threshold is on the 99 % quantile since).
         {"settle_time_max", "1.5"}}},
       {"test",
        {{"particle_diameter", "0.006"}, {"dt_fraction", "0.12"}},
