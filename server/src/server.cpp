@@ -3,7 +3,9 @@
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
+#include <fcntl.h>
 #include <signal.h>
+#include <sys/file.h>
 
 #include <unistd.h>
 
@@ -11,6 +13,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <ctime>
 #include <thread>
 #include <filesystem>
@@ -63,7 +66,7 @@ class CreatedOnFailure {
   ~CreatedOnFailure() {
     for (auto it = created_.rbegin(); it != created_.rend(); ++it) {
       std::error_code ec;
-      for (const char* suffix : {"", "-wal", "-shm", "-journal"}) {
+      for (const char* suffix : {"", "-wal", "-shm", "-journal", ".lock"}) {
         const std::string p = *it + suffix;
         if (std::filesystem::is_directory(p, ec)) {
           std::filesystem::remove(p, ec);  // only when empty: never someone's files
@@ -76,6 +79,45 @@ class CreatedOnFailure {
 
  private:
   std::vector<std::string> created_;
+};
+
+// One demd per database: a second one would take the first's RUNNING jobs for a crash's,
+// requeue them and run them twice. An advisory lock on "<db>.lock", which the kernel
+// drops when the holder dies, so a crash never leaves the database locked.
+class DatabaseLock {
+ public:
+  DatabaseLock() = default;
+  DatabaseLock(const DatabaseLock&) = delete;
+  DatabaseLock& operator=(const DatabaseLock&) = delete;
+  ~DatabaseLock() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+
+  Outcome take(const std::string& db_path) {
+    if (db_path.empty() || db_path == ":memory:") return Outcome{};
+    const std::string path = db_path + ".lock";
+    fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (fd_ < 0) {
+      return ServiceError{ServiceError::Code::kFailedPrecondition, "db",
+                          "cannot open the lock file " + path + ": " + std::strerror(errno)};
+    }
+    if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+      const int err = errno;
+      ::close(fd_);
+      fd_ = -1;
+      if (err == EWOULDBLOCK) {
+        return ServiceError{ServiceError::Code::kFailedPrecondition, "db",
+                            "another demd is serving " + db_path + " (it holds " + path +
+                                "); stop it first, or give this one its own --db"};
+      }
+      return ServiceError{ServiceError::Code::kFailedPrecondition, "db",
+                          "cannot lock " + path + ": " + std::strerror(err)};
+    }
+    return Outcome{};
+  }
+
+ private:
+  int fd_ = -1;
 };
 
 }  // namespace
@@ -190,6 +232,7 @@ Expected<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config
     return invalid("executor", "unknown executor \"" + config.executor + "\" (local or slurm)");
   }
   impl->executor = std::move(executor);
+  if (Outcome locked = impl->db_lock.take(config.db_path); !locked.ok()) return locked.error();
   auto store = Store::open(config.db_path, impl->executor->physics_version());
   if (!store.ok()) return store.error();
   impl->store = std::move(*store);

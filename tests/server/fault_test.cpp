@@ -65,6 +65,26 @@ TEST_F(FaultTest, AnOutcomeThatCannotBeStoredIsStoredOnceTheDatabaseTakesWritesA
       << "the job stayed " << v1::JobState_Name(get_job(*stub_, id).state());
 }
 
+// A second demd on a database in use used to start (the port was free) and requeue the
+// first one's RUNNING jobs as a crash's, so they ran twice. It is refused now, and the
+// database is free again as soon as the first one stops.
+TEST_F(FaultTest, ASecondDemdOnTheSameDatabaseIsRefused) {
+  start();
+  server::ServerConfig c;
+  c.db_path = dir_.file("jobs.db");
+  c.listen = "127.0.0.1:0";
+  c.plaintext = c.no_auth = true;
+  auto second = server::DemServer::start(c, std::make_unique<FakeExecutor>());
+  ASSERT_FALSE(second.ok());
+  EXPECT_EQ(second.error().field, "db");
+  EXPECT_NE(second.error().message.find("another demd"), std::string::npos) << second.error().message;
+
+  server_->shutdown();
+  server_.reset();
+  auto third = server::DemServer::start(c, std::make_unique<FakeExecutor>());
+  EXPECT_TRUE(third.ok()) << third.error().to_string();
+}
+
 TEST(FaultStart, LoopbackAddressesAreRecognised) {
   for (const char* a : {"127.0.0.1:50051", "127.3.2.1:1", "localhost:80", "[::1]:50051", "unix:/tmp/demd.sock"})
     EXPECT_TRUE(server::is_loopback_listen_address(a)) << a;
