@@ -19,6 +19,7 @@ using namespace dem::loop;
 namespace {
 
 double unit_adhesion(double f) { return (std::log10(f) + 8) / (std::log10(2e-6) + 8); }
+double force_at(double unit) { return std::pow(10.0, -8 + unit * (std::log10(2e-6) + 8)); }
 
 double world(const std::string& obs, double f, double mu_r, double rps) {
   const double a = unit_adhesion(f), r = mu_r / 0.4;
@@ -73,8 +74,9 @@ Dataset dataset(double hidden_mu_r, std::uint64_t seed, bool sigmoid = false, do
   const double u_angle = 1.5, u_por = 0.01, u_alpha = 0.3;
   for (int l = 0; l < 5; ++l) {
     const double moisture = 4 + 4 * l;
-    const double f = sigmoid ? std::pow(10.0, -7.5 + 2.5 / (1 + std::exp(-2.5 * (l - 2))))
-                             : std::pow(10.0, -7.0 + 0.5 * l);
+    // At fixed places of the emulator's log range (unit coordinates), as the world is.
+    const double u = sigmoid ? 0.1438 + 0.7190 / (1 + std::exp(-2.5 * (l - 2))) : 0.2876 + 0.1438 * l;
+    const double f = force_at(u);
     for (const auto& [obs, u] : {std::pair<const char*, double>{"repose_angle_deg", u_angle}, {"porosity", u_por},
                                  {"alpha_short", u_alpha}}) {
       Measurement m;

@@ -77,7 +77,7 @@ Dataset dataset(const Hidden& h, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> z;
   for (int l = 0; l < 5; ++l) {
-    const double f = std::pow(10.0, -7.0 + 0.4 * l);
+    const double f = std::pow(10.0, -8 + (0.2876 + 0.1150 * l) * (std::log10(2e-6) + 8));  // unit 0.29 .. 0.75
     const double fw = std::min(2e-6, f * std::pow(10.0, h.wall_ratio_log));
     for (const auto& [obs, u] : {std::pair<const char*, double>{"repose_angle_deg", 2.0}, {"porosity", 0.01},
                                  {"alpha_short", 0.3}}) {
