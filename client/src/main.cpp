@@ -18,6 +18,7 @@
 
 #include "dem/server/params_text.hpp"
 #include "dem/v1/service.grpc.pb.h"
+#include "files_command.hpp"
 #include "loop_commands.hpp"
 #include "recheck.hpp"
 #include "emulator_commands.hpp"
@@ -349,6 +350,7 @@ int main(int argc, char** argv) {
   struct SpecOpts {
     std::string kind, preset, tag, owner;
     uint64_t seed = 0;
+    double snapshots_every = 0;
     int priority = 0;
     bool rerun = false, wait = false;
     std::vector<std::string> sets;
@@ -360,6 +362,9 @@ int main(int argc, char** argv) {
     sub->add_option("--set", so.sets, "key=value for a Params field of spec.proto (repeatable)");
     sub->add_option("--seed", so.seed, "random seed")->check(unsigned_digits());
     sub->add_option("--tag", so.tag, "free text for the lab");
+    sub->add_option("--snapshots", so.snapshots_every,
+                    "particle and wall snapshots for ParaView every SECONDS simulated (fetch: demctl files JOB)")
+        ->check(CLI::NonNegativeNumber);
     sub->add_option("--owner", so.owner, "who submits (default: $USER)");
     sub->add_option("--priority", so.priority, "higher runs first, -100..100")->check(CLI::Range(-100, 100));
     sub->add_flag("--rerun", so.rerun, "compute again even if an identical result is stored");
@@ -441,6 +446,12 @@ int main(int argc, char** argv) {
   plot->add_option("--y", plot_y, "a result field, e.g. feed_rate_g_s, alpha_g_per_rev, repose_angle_deg")->required();
   plot->add_option("--dataset", plot_dataset, "overlay this dataset's measured points (by name)");
   plot->add_option("--out", plot_out, "FILE.svg or FILE.html (default: SVG on stdout)");
+
+  auto* files_cmd = app.add_subcommand("files", "fetch a job's snapshot files into a folder (resumes a broken transfer)");
+  dem::client::FilesOptions files_opt;
+  files_cmd->add_option("id", files_opt.job_id, "the job")->required();
+  files_cmd->add_option("--out", files_opt.out_dir, "folder (default: job-ID)");
+  files_cmd->add_flag("--list", files_opt.list_only, "list the files and their sizes, fetch nothing");
 
   // Measured data and the loop (docs/loop.md).
   auto* import_cmd = app.add_subcommand("import", "store a measured dataset (CSV, docs/measurements.md) on the server");
@@ -572,7 +583,7 @@ int main(int argc, char** argv) {
   Client c(g, creds);
   const Format fmt = g.fmt();
 
-  if (*import_cmd || *datasets_cmd || *dataset_cmd || *loop_cmd || *synth_cmd || *recheck || *emu) {
+  if (*import_cmd || *datasets_cmd || *dataset_cmd || *loop_cmd || *synth_cmd || *recheck || *emu || *files_cmd) {
     dem::client::Connection conn{c.stub(), [&c](bool deadline) { return c.ctx(deadline); },
                                  [&g](const grpc::Status& st) { return report(st, g); }, g.server, fmt};
     std::string owner = *import_cmd ? data_owner
@@ -585,6 +596,7 @@ int main(int argc, char** argv) {
     dem_flags.owner = owner;
     std::string cmdline;
     for (int i = 0; i < argc; ++i) cmdline += (i ? " " : "") + std::string(argv[i]);
+    if (*files_cmd) return dem::client::files_command(conn, files_opt);
     if (*emu) {
       if (*emu_build) {
         emu_opt.owner = owner;
@@ -640,6 +652,7 @@ int main(int argc, char** argv) {
     spec.set_preset(so.preset);
     spec.set_seed(so.seed);
     spec.set_tag(so.tag);
+    if (so.snapshots_every > 0) spec.mutable_snapshots()->set_every_s(so.snapshots_every);
     if (!apply_sets(so.sets, spec)) return kExitUsage;
     std::string owner = so.owner;
     // With a token the server knows who we are; without one, say who submits.

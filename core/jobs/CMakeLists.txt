@@ -12,6 +12,7 @@ add_library(dem_jobs STATIC
   src/model.cpp
   src/repose.cpp
   src/run_job.cpp
+  src/snapshots.cpp
   src/spec.cpp)
 target_include_directories(dem_jobs PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 # dem_code_version: the code version recorded with every result (top-level CMakeLists.txt).

@@ -44,7 +44,9 @@ Role required_role(Rpc rpc) {
     case Rpc::kGetDataset:
     case Rpc::kListDatasets:
     case Rpc::kGetEmulator:
-    case Rpc::kListEmulators: return Role::kReader;
+    case Rpc::kListEmulators:
+    case Rpc::kListJobFiles:
+    case Rpc::kGetJobFile: return Role::kReader;
   }
   return Role::kAdmin;
 }
@@ -70,6 +72,8 @@ const char* rpc_name(Rpc rpc) {
     case Rpc::kPutEmulator: return "PutEmulator";
     case Rpc::kGetEmulator: return "GetEmulator";
     case Rpc::kListEmulators: return "ListEmulators";
+    case Rpc::kListJobFiles: return "ListJobFiles";
+    case Rpc::kGetJobFile: return "GetJobFile";
   }
   return "?";
 }

@@ -27,7 +27,12 @@ void add_server_flags(CLI::App& app, ServerConfig& c) {
                  "most compute one job may ask for: particles x time steps of its longest possible run")
       ->check(CLI::Range(1e3, 1e18))
       ->capture_default_str();
+  app.add_option("--max-job-file-bytes", c.max_job_file_bytes,
+                 "most bytes of snapshots one job may ask for (spec.snapshots; its estimate at the most particles)")
+      ->check(CLI::Range(0.0, 1e15))
+      ->capture_default_str();
   app.add_option("--checkpoint-dir", c.checkpoint_dir, "checkpoint files (default: <db>.checkpoints)");
+  app.add_option("--files-dir", c.files_dir, "each job's snapshot files, job-<id>/ (default: <db>.files)");
   app.add_option("--checkpoint-interval", c.checkpoint_interval_s, "wall seconds between checkpoints")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();

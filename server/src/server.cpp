@@ -163,6 +163,7 @@ Expected<TlsFiles> read_tls_files(const ServerConfig& c) {
 }
 
 struct DemServer::Impl {
+  DatabaseLock db_lock;  // first: released after everything else has closed
   ServerConfig config;
   std::unique_ptr<JobExecutor> executor;
   std::unique_ptr<Store> store;
@@ -186,6 +187,8 @@ Expected<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config
   auto impl = std::make_unique<Impl>();
   impl->config = config;
   if (impl->config.checkpoint_dir.empty()) impl->config.checkpoint_dir = config.db_path + ".checkpoints";
+  if (impl->config.files_dir.empty()) impl->config.files_dir = config.db_path + ".files";
+  impl->config.files_dir = std::filesystem::absolute(impl->config.files_dir).string();
   // Transport first: refuse to start half-configured before touching anything.
   auto tls = read_tls_files(config);
   if (!tls.ok()) return tls.error();
@@ -209,12 +212,18 @@ Expected<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config
     }
   }
   created.note_if_missing(impl->config.checkpoint_dir);
+  created.note_if_missing(impl->config.files_dir);
   created.note_if_missing(config.db_path);
   std::error_code ec;
   std::filesystem::create_directories(impl->config.checkpoint_dir, ec);
   if (ec) {
     return ServiceError{ServiceError::Code::kFailedPrecondition, "checkpoint_dir",
                         "cannot create " + impl->config.checkpoint_dir + ": " + ec.message()};
+  }
+  std::filesystem::create_directories(impl->config.files_dir, ec);
+  if (ec) {
+    return ServiceError{ServiceError::Code::kFailedPrecondition, "files_dir",
+                        "cannot create " + impl->config.files_dir + ": " + ec.message()};
   }
   if (config.executor == "slurm") {
     if (impl->config.slurm.work_dir.empty()) impl->config.slurm.work_dir = config.db_path + ".slurm";
@@ -249,8 +258,9 @@ Expected<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config
                " cores: jobs running at once will slow each other down badly");
     }
   }
-  PoolConfig pc{impl->config.workers, threads_per_job, impl->config.checkpoint_dir,
-                impl->config.checkpoint_interval_s, impl->config.progress_interval_s};
+  PoolConfig pc{impl->config.workers,         threads_per_job,
+                impl->config.checkpoint_dir,  impl->config.checkpoint_interval_s,
+                impl->config.progress_interval_s, impl->config.files_dir};
   impl->pool = std::make_unique<WorkerPool>(*impl->store, *impl->executor, impl->hub, pc);
 
   // Jobs a crash left RUNNING go back to the queue before any worker starts.

@@ -1,8 +1,11 @@
 #include "service.hpp"
 
+#include <algorithm>
 #include <cctype>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <mutex>
 #include <optional>
 
@@ -129,6 +132,73 @@ class RefusedWatch final : public grpc::ServerWriteReactor<v1::JobEvent> {
   explicit RefusedWatch(const grpc::Status& status) { Finish(status); }
   void OnDone() override { delete this; }
 };
+
+// Streams one file from an offset in chunks; the next chunk is read only when the last
+// one has gone, so a slow client holds one chunk of memory, never the file.
+class FileReactor final : public grpc::ServerWriteReactor<v1::FileChunk> {
+ public:
+  static constexpr std::size_t kChunkBytes = 1 << 20;
+
+  FileReactor(const std::string& path, std::int64_t offset, std::int64_t size)
+      : in_(path, std::ios::binary), offset_(offset) {
+    chunk_.set_size(size);
+    if (!in_ || !in_.seekg(offset)) {
+      Finish(grpc::Status(grpc::StatusCode::NOT_FOUND, "cannot read " + std::filesystem::path(path).filename().string()));
+      return;
+    }
+    next();
+  }
+  void OnWriteDone(bool ok) override {
+    if (!ok) {
+      Finish(grpc::Status(grpc::StatusCode::CANCELLED, "stream closed"));
+      return;
+    }
+    next();
+  }
+  void OnDone() override { delete this; }
+
+ private:
+  void next() {
+    buffer_.resize(kChunkBytes);
+    in_.read(buffer_.data(), std::streamsize(buffer_.size()));
+    const std::streamsize got = in_.gcount();
+    if (got <= 0) {
+      Finish(in_.bad() ? grpc::Status(grpc::StatusCode::DATA_LOSS, "read error") : grpc::Status::OK);
+      return;
+    }
+    chunk_.set_offset(offset_);
+    chunk_.set_data(buffer_.data(), std::size_t(got));
+    offset_ += got;
+    StartWrite(&chunk_);
+  }
+
+  std::ifstream in_;
+  std::int64_t offset_;
+  std::string buffer_;
+  v1::FileChunk chunk_;
+};
+
+class RefusedFile final : public grpc::ServerWriteReactor<v1::FileChunk> {
+ public:
+  explicit RefusedFile(const grpc::Status& status) { Finish(status); }
+  void OnDone() override { delete this; }
+};
+
+// A job's files as ListJobFiles shows them: plain files, no half-written NAME.tmp.
+std::vector<v1::JobFile> job_files(const std::string& dir) {
+  std::vector<v1::JobFile> out;
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator(dir, ec)) {
+    const std::string name = e.path().filename().string();
+    if (!e.is_regular_file(ec) || name.ends_with(".tmp") || name.starts_with(".")) continue;
+    v1::JobFile f;
+    f.set_name(name);
+    f.set_size(std::int64_t(e.file_size(ec)));
+    out.push_back(std::move(f));
+  }
+  std::sort(out.begin(), out.end(), [](const v1::JobFile& a, const v1::JobFile& b) { return a.name() < b.name(); });
+  return out;
+}
 
 bool over_tls(const grpc::CallbackServerContext* ctx) {
   const auto auth = ctx->auth_context();
@@ -298,6 +368,14 @@ Expected<NewJob> DemServiceImpl::prepare(const v1::JobSpec& spec, const std::str
                   config_.max_job_particle_steps);
     // The usual culprit named: a tiny time step, else a long run.
     return invalid(p.dt_fraction() < 0.01 ? "params.dt_fraction" : "params.sim_time", msg);
+  }
+  if (!(cost->snapshot_bytes <= config_.max_job_file_bytes)) {
+    char msg[320];
+    std::snprintf(msg, sizeof msg,
+                  "snapshots every %g s may take up to %.3g bytes (%.3g particles); this server keeps at most "
+                  "%.3g per job: take them less often",
+                  resolved->snapshots().every_s(), cost->snapshot_bytes, cost->particles, config_.max_job_file_bytes);
+    return invalid("snapshots.every_s", msg);
   }
   NewJob job;
   job.spec = spec;
@@ -652,6 +730,8 @@ grpc::ServerUnaryReactor* DemServiceImpl::DeleteJob(grpc::CallbackServerContext*
   if (o.ok()) {
     log_line("job " + std::to_string(req->id()) + ": deleted by " + who->user);
     executor_.release(req->id());  // a FAILED cluster job's folder, kept for its logs until now
+    std::error_code ec;
+    std::filesystem::remove_all(job_files_dir(config_.files_dir, req->id()), ec);
   }
   return finish(ctx, o);
 }
@@ -697,6 +777,43 @@ grpc::ServerUnaryReactor* DemServiceImpl::ListEmulators(grpc::CallbackServerCont
   DEM_AUTHORIZE(Rpc::kListEmulators);
   (void)req;
   return finish(ctx, assign(store_.list_emulators(), *resp));
+}
+
+grpc::ServerUnaryReactor* DemServiceImpl::ListJobFiles(grpc::CallbackServerContext* ctx,
+                                                       const v1::ListJobFilesRequest* req,
+                                                       v1::ListJobFilesResponse* resp) {
+  DEM_AUTHORIZE(Rpc::kListJobFiles);
+  auto job = store_.get_job(req->job_id());
+  if (!job.ok()) return finish(ctx, job.error());
+  resp->set_state(job->state());
+  std::int64_t total = 0;
+  for (auto& f : job_files(job_files_dir(config_.files_dir, req->job_id()))) {
+    total += f.size();
+    *resp->add_files() = std::move(f);
+  }
+  resp->set_total_bytes(total);
+  return finish(ctx, Outcome{});
+}
+
+grpc::ServerWriteReactor<v1::FileChunk>* DemServiceImpl::GetJobFile(grpc::CallbackServerContext* ctx,
+                                                                    const v1::GetJobFileRequest* req) {
+  auto who = authorize(ctx, Rpc::kGetJobFile);
+  if (!who.ok()) return new RefusedFile(to_grpc(who.error()));
+  auto job = store_.get_job(req->job_id());
+  if (!job.ok()) return new RefusedFile(to_grpc(job.error()));
+  // Only a name the listing shows: no path, no "..", no half-written file.
+  const auto files = job_files(job_files_dir(config_.files_dir, req->job_id()));
+  const auto it = std::find_if(files.begin(), files.end(), [&](const v1::JobFile& f) { return f.name() == req->name(); });
+  if (it == files.end()) {
+    return new RefusedFile(to_grpc(ServiceError{ServiceError::Code::kNotFound, "name",
+                                                "job " + std::to_string(req->job_id()) + " has no file \"" +
+                                                    wire_message(req->name()) + "\" (demctl files JOB --list)"}));
+  }
+  if (req->offset() < 0 || req->offset() > it->size()) {
+    return new RefusedFile(to_grpc(invalid("offset", "is " + std::to_string(req->offset()) + "; the file has " +
+                                                         std::to_string(it->size()) + " bytes")));
+  }
+  return new FileReactor(job_files_dir(config_.files_dir, req->job_id()) + "/" + it->name(), req->offset(), it->size());
 }
 
 #undef DEM_AUTHORIZE

@@ -59,6 +59,10 @@ class DemServiceImpl final : public v1::DemService::CallbackService {
                                         v1::Emulator* resp) override;
   grpc::ServerUnaryReactor* ListEmulators(grpc::CallbackServerContext* ctx, const v1::ListEmulatorsRequest* req,
                                           v1::ListEmulatorsResponse* resp) override;
+  grpc::ServerUnaryReactor* ListJobFiles(grpc::CallbackServerContext* ctx, const v1::ListJobFilesRequest* req,
+                                         v1::ListJobFilesResponse* resp) override;
+  grpc::ServerWriteReactor<v1::FileChunk>* GetJobFile(grpc::CallbackServerContext* ctx,
+                                                      const v1::GetJobFileRequest* req) override;
 
   // The handlers' bodies, callable without gRPC (and used by it). `who` is the caller
   // (nullptr: no authentication, the request's owner field is taken as given).

@@ -146,7 +146,8 @@ class SlurmExecutor final : public JobExecutor {
   }
 
   // Writes spec.json and job.sh; "" or why not.
-  std::string prepare(const fs::path& dir, const v1::JobSpec& resolved, int64_t id, int attempt) const {
+  std::string prepare(const fs::path& dir, const v1::JobSpec& resolved, int64_t id, int attempt,
+                      const std::string& snapshot_dir) const {
     std::error_code ec;
     fs::create_directories(dir, ec);
     if (ec) return "cannot create " + dir.string() + ": " + ec.message();
@@ -170,6 +171,7 @@ class SlurmExecutor final : public JobExecutor {
        << "export OMP_NUM_THREADS=\"${SLURM_CPUS_PER_TASK:-" << c_.cpus_per_job << "}\"\n"
        << sh_quote(c_.demrun) << " " << sh_quote(kind_name(resolved.kind()))
        << " --spec spec.json --json --checkpoint checkpoint.ckpt"
+       << (snapshot_dir.empty() ? std::string() : " --vtk-dir " + sh_quote(snapshot_dir))
        << " > \"result-$SLURM_JOB_ID.part\" 2> \"stderr-$SLURM_JOB_ID.txt\"\n"
        << "rc=$?\n"
        << "if [ \"$rc\" -eq 0 ]; then mv \"result-$SLURM_JOB_ID.part\" \"result-$SLURM_JOB_ID.json\"; fi\n"
@@ -270,7 +272,7 @@ Result<v1::JobResult> SlurmExecutor::run_job(const v1::JobSpec& resolved, const 
 
   std::string sid = ctx.cluster_job_id;
   if (sid.empty()) {
-    if (const auto why = prepare(dir, resolved, ctx.job_id, ctx.attempt); !why.empty()) return job_error(why);
+    if (const auto why = prepare(dir, resolved, ctx.job_id, ctx.attempt, control.vtk_dir); !why.empty()) return job_error(why);
     bool logged = false;
     for (;;) {
       if (detached() || cancelled()) return Error{Error::Code::kCancelled, "", "cancelled before it reached Slurm"};

@@ -39,6 +39,10 @@ void WorkerPool::notify() {
   wake_.notify_all();
 }
 
+std::string job_files_dir(const std::string& files_dir, int64_t job_id) {
+  return (std::filesystem::path(files_dir) / ("job-" + std::to_string(job_id))).string();
+}
+
 std::string WorkerPool::checkpoint_path(int64_t job_id) const {
   if (config_.checkpoint_dir.empty()) return {};
   return (std::filesystem::path(config_.checkpoint_dir) / ("job-" + std::to_string(job_id) + ".ckpt")).string();
@@ -167,6 +171,7 @@ void WorkerPool::run_one(const ClaimedJob& job) {
   control.cancel = &running->cancel;
   control.threads = config_.threads_per_job;
   control.checkpoint_path = ckpt;
+  if (job.resolved.snapshots().every_s() > 0) control.vtk_dir = job_files_dir(config_.files_dir, job.id);
   control.checkpoint_interval_s = config_.checkpoint_interval_s;
   control.progress_interval_s = config_.progress_interval_s;
   control.on_progress = [this, &job](const jobs::Progress& p) {

@@ -27,3 +27,12 @@ endif()
 add_test(NAME plot_renders_in_a_browser
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/plot_in_browser.sh $<TARGET_FILE:demd_fake> $<TARGET_FILE:demctl>)
 set_tests_properties(plot_renders_in_a_browser PROPERTIES LABELS service TIMEOUT 180 SKIP_RETURN_CODE 77)
+
+# Snapshots through the service: fetched by demctl files (resumed half way) and read back by
+# VTK's own reader (skipped where python3-vtk9 is missing).
+if(TARGET dem_jobs)
+  add_test(NAME snapshots_open_in_vtk
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/snapshots_in_vtk.sh $<TARGET_FILE:demd> $<TARGET_FILE:demctl>
+                   ${CMAKE_CURRENT_SOURCE_DIR}/read_snapshots.py)
+  set_tests_properties(snapshots_open_in_vtk PROPERTIES LABELS "service;e2e" TIMEOUT 300 SKIP_RETURN_CODE 77)
+endif()

@@ -11,18 +11,8 @@ if [ -z "$browser" ]; then
   echo "SKIPPED: no chromium (deploy/packages.txt lists it)"
   exit 77
 fi
-work=$(mktemp -d)
-cleanup() {
-  [ -n "${pid:-}" ] && kill -9 "$pid" 2>/dev/null || true
-  rm -rf "$work"
-}
-trap cleanup EXIT
-"$demd" --db "$work/jobs.db" --listen 127.0.0.1:0 --workers 2 --fake-wall-per-sim-second 0.1 --insecure 2>"$work/demd.log" &
-pid=$!
-for _ in $(seq 100); do grep -q "listening on" "$work/demd.log" && break; sleep 0.1; done
-port=$(sed -n 's/.*(port \([0-9]*\)).*/\1/p' "$work/demd.log" | head -1)
-[ -n "$port" ] || { cat "$work/demd.log"; exit 1; }
-export DEM_SERVER=127.0.0.1:$port
+. "$(dirname "$0")/start_demd.sh"
+start_demd "$demd" --workers 2 --fake-wall-per-sim-second 0.1
 
 "$demctl" sweep short_feeder --preset test --set sim_time=0.5 --vary rps=0.4,0.6,0.8 --vary adhesion_force=0,1e-6 \
   --replicates 2 --wait >/dev/null 2>&1

@@ -609,3 +609,49 @@ TEST(GeometryBruteForce, HelicoidFlightEqualsDenseSampling) {
 
 }  // namespace
 }  // namespace dem::geom
+
+namespace dem::geom {
+namespace {
+
+// ----------------------------------------------------------------------------- Pictures
+// The triangles a snapshot draws (append_triangles) lie on the surface the contacts see:
+// every vertex the shape's own query finds is on the surface to 1e-9 of the shape's size,
+// and at most a few (ends of open surfaces, rounded a hair outside) are not found at all.
+template <class Shape>
+void expect_picture_on_surface(const Shape& shape, double size, int least_triangles) {
+  SurfaceTiling tiling;
+  tiling.edge = size / 16;
+  tiling.clip = Aabb{Vec3::Constant(-size), Vec3::Constant(size)};
+  std::vector<Triangle> tris;
+  shape.append_triangles(tiling, tris);
+  ASSERT_GE(int(tris.size()), least_triangles);
+  SurfacePoint out[kMaxSurfacePoints];
+  int found = 0, vertices = 0;
+  for (const Triangle& t : tris)
+    for (const Vec3& v : t) {
+      ++vertices;
+      const int n = shape.query(v, 1e-6 * size, out);
+      if (n == 0) continue;
+      ++found;
+      double best = 1e300;
+      for (int k = 0; k < n; ++k) best = std::min(best, std::abs(out[k].distance));
+      ASSERT_LT(best, 1e-9 * size) << "vertex " << v.transpose();
+    }
+  EXPECT_GE(found, vertices * 19 / 20) << found << " of " << vertices << " vertices on the surface";
+}
+
+TEST(GeometryPicture, EveryShapesTrianglesLieOnItsSurface) {
+  expect_picture_on_surface(*Plane::make(Vec3(0, 0, 0.1), Vec3(0, 1, 1)), 1.0, 2);
+  expect_picture_on_surface(*Disk::make(Vec3(0.1, 0, 0), Vec3::UnitZ(), 1.0, 0.3), 1.0, 24);
+  expect_picture_on_surface(*CylinderInside::make(Vec3::Zero(), Vec3(0, 0, 2), 0.5, 0.0, 1.0), 1.0, 24);
+  expect_picture_on_surface(*CylinderOutside::make(Vec3(1, 0, 0), Vec3::UnitX(), 0.1, -1.0, 1.0), 1.0, 24);
+  expect_picture_on_surface(*Cone::make(Vec3::Zero(), Vec3::UnitZ(), 0.0, 0.1, 1.0, 1.1), 1.0, 24);
+  expect_picture_on_surface(*BoxHopper::make(Vec3::Zero(), 0.2, 0.2, 1.0, 1.0, 1.0), 1.0, 8);
+  expect_picture_on_surface(FlightCase{}.make(), 0.1, 100);
+  FlightCase left;
+  left.hand = -1;
+  expect_picture_on_surface(left.make(), 0.1, 100);
+}
+
+}  // namespace
+}  // namespace dem::geom

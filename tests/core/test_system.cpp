@@ -653,9 +653,11 @@ TEST(WallLoads, RestingSpheresPressTheFloorWithTheirWeight) {
 TEST(Output, VtkAndCsvFilesAreWritten) {
   auto sys = gas(1, 0.5, 0.3, 20);
   const auto dir = std::filesystem::temp_directory_path();
-  const std::string vtk = (dir / "dem_test.vtk").string(), csv = (dir / "dem_test.csv").string();
-  ASSERT_TRUE(io::write_vtk(vtk, sys->particles(), sys->time()).ok());
-  EXPECT_GT(std::filesystem::file_size(vtk), 20u * 8u * 3u);
+  const std::string vtk = (dir / "dem_test.vtp").string(), csv = (dir / "dem_test.csv").string();
+  ASSERT_TRUE(io::write_particles_vtp(vtk, sys->particles(), sys->time()).ok());
+  // 20 particles of 104 bytes each in the appended data, and no half-written NAME.tmp left.
+  EXPECT_GT(std::filesystem::file_size(vtk), 20u * 104u);
+  EXPECT_FALSE(std::filesystem::exists(vtk + ".tmp"));
   ASSERT_TRUE(io::write_csv(csv, {"t", "e"}, {{0.0, 1.0}, {1.0, 2.0}}).ok());
   EXPECT_FALSE(io::write_csv(csv, {"t", "e"}, {{0.0}}).ok());
   std::filesystem::remove(vtk);

@@ -92,3 +92,18 @@ TEST(ScrewHandedness, LeftHandedFlightTurningPositiveConveysTowardPlusX) {
   EXPECT_GT(-c * omega, 0) << "surface speed along x";
   EXPECT_NEAR(-c * omega, 0.03 * 0.8 * 33, 1e-12) << "one pitch per revolution";
 }
+
+// The barrel a snapshot draws: its vertices on the cylinder, none of its triangles over
+// the opening (the window stays open in the picture).
+TEST(InletBarrel, ItsPictureIsTheCylinderWithTheWindowOpen) {
+  const auto b = barrel();
+  geom::SurfaceTiling tiling;
+  std::vector<geom::Triangle> tris;
+  b.append_triangles(tiling, tris);
+  ASSERT_GT(tris.size(), 100u);
+  for (const auto& t : tris) {
+    for (const Vec3& v : t) EXPECT_NEAR(std::hypot(v.y(), v.z()), 0.0225, 1e-12);
+    const Vec3 c = (t[0] + t[1] + t[2]) / 3.0;
+    EXPECT_FALSE(b.in_window(c.x(), std::atan2(c.y(), c.z()))) << "a triangle over the opening at " << c.transpose();
+  }
+}

@@ -97,8 +97,11 @@ int main(int argc, char** argv) {
   app.add_option("--threads", threads, "OpenMP threads (0 = OpenMP's default)")->check(CLI::NonNegativeNumber);
   app.add_option("--checkpoint", checkpoint, "checkpoint file: written periodically and on SIGINT/SIGTERM; resumed from if present");
   app.add_option("--checkpoint-interval", checkpoint_interval, "wall seconds between checkpoints")->check(CLI::PositiveNumber);
-  app.add_option("--vtk-dir", vtk_dir, "folder for particle snapshots (VTK)");
+  app.add_option("--vtk-dir", vtk_dir, "folder for snapshots (particles and walls, VTK XML, snapshots.pvd)");
   app.add_option("--vtk-every", vtk_every, "a snapshot every K steps")->check(CLI::NonNegativeNumber);
+  double snapshots_every = 0;
+  app.add_option("--snapshots", snapshots_every, "a snapshot every S simulated seconds (spec.snapshots.every_s)")
+      ->check(CLI::NonNegativeNumber);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -121,6 +124,7 @@ int main(int argc, char** argv) {
   }
   if (!preset.empty()) spec.set_preset(preset);
   if (seed_opt->count() > 0) spec.set_seed(seed);
+  if (snapshots_every > 0) spec.mutable_snapshots()->set_every_s(snapshots_every);
   for (const auto& a : sets)
     if (dem::Status s = dem::jobs::set_param_assignment(*spec.mutable_params(), a); !s.ok()) return fail(s.error());
 

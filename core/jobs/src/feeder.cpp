@@ -389,6 +389,7 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
   }
 
   StepGuard guard(control, t_end, wall_before);
+  guard.set_turning_walls({s.screw, s.shaft, s.shaft_end});  // still while the hopper fills
   guard.set_phase(phase);
   auto save = [&]() { return write_job_checkpoint(control.checkpoint_path, state_json(guard.total_wall_seconds()), sys); };
   auto torque_now = [&]() {

@@ -82,7 +82,10 @@ Result<nlohmann::json> read_job_checkpoint(const std::string& path, System& sys,
 }
 
 StepGuard::StepGuard(const RunControl& control, double sim_time_end, double wall_before)
-    : control_(control), sim_end_(sim_time_end), wall_before_(wall_before) {
+    : control_(control),
+      sim_end_(sim_time_end),
+      wall_before_(wall_before),
+      snapshots_(control.vtk_dir, control.vtk_every_s, control.vtk_every) {
   start_ = last_progress_ = last_checkpoint_ = Clock::now();
 }
 
@@ -107,13 +110,7 @@ void StepGuard::report(const System& sys) {
 
 Status StepGuard::after_step(const System& sys, const std::function<Status()>& save) {
   if (sim_start_ < 0) sim_start_ = sys.time();
-  if (control_.vtk_every > 0 && !control_.vtk_dir.empty() && sys.step_count() % control_.vtk_every == 0) {
-    char name[64];
-    std::snprintf(name, sizeof(name), "particles_%09lld.vtk", static_cast<long long>(sys.step_count()));
-    if (Status s = io::write_vtk((std::filesystem::path(control_.vtk_dir) / name).string(), sys.particles(), sys.time());
-        !s.ok())
-      return Error{Error::Code::kIo, "vtk_dir", s.error().message};
-  }
+  if (Status s = snapshots_.after_step(sys); !s.ok()) return s;
   if (control_.cancel && control_.cancel->load(std::memory_order_relaxed)) {
     report(sys);
     if (!control_.checkpoint_path.empty())

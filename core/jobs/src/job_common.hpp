@@ -11,6 +11,7 @@
 
 #include "dem/jobs/run_job.hpp"
 #include "dem/system.hpp"
+#include "snapshots.hpp"
 
 namespace dem::jobs::detail {
 
@@ -43,6 +44,8 @@ class StepGuard {
   StepGuard(const RunControl& control, double sim_time_end, double wall_before);
 
   void set_phase(std::string phase) { phase_ = std::move(phase); }
+  // Walls that turn at some point of the job (snapshots draw them at every step's angle).
+  void set_turning_walls(std::vector<int> walls) { snapshots_.set_turning_walls(std::move(walls)); }
   // Called after every step. `save` writes the job checkpoint. Returns kCancelled (after
   // saving, when a checkpoint path is set) if the cancel flag is up; an error if a
   // checkpoint or snapshot could not be written.
@@ -63,6 +66,7 @@ class StepGuard {
   Clock::time_point start_, last_progress_, last_checkpoint_;
   std::string phase_;
   std::int64_t counter_ = 0;
+  SnapshotWriter snapshots_;
 };
 
 // Result building.

@@ -38,6 +38,10 @@ Result<CostEstimate> estimate_cost(const v1::JobSpec& resolved) {
   const double dt = model->config.dt;
   c.steps = dt > 0 ? std::ceil(sim_time / dt) : std::numeric_limits<double>::infinity();
   c.particle_steps = c.particles * c.steps;
+  // A particle is 104 bytes of a snapshot (position, radius, id, velocity, spin, its
+  // vertex cell); the turning screw at most 4 MiB (the long feeder's is 2.5 MB).
+  if (const double every = resolved.snapshots().every_s(); every > 0)
+    c.snapshot_bytes = (std::floor(sim_time / every) + 1) * (104.0 * c.particles + 4.0 * 1024 * 1024);
   return c;
 }
 
@@ -47,13 +51,18 @@ Result<v1::JobResult> run_job(const v1::JobSpec& spec, const RunControl& control
   auto resolved = resolve_spec(spec);
   if (!resolved.ok()) return resolved.error();
   if (control.threads < 0) return invalid_argument("threads", "thread count must be >= 0");
-  if (control.vtk_every > 0 && !control.vtk_dir.empty()) {
-    std::error_code ec;
-    std::filesystem::create_directories(control.vtk_dir, ec);
-    if (ec) return Error{Error::Code::kIo, "vtk_dir", "cannot create " + control.vtk_dir + ": " + ec.message()};
-  }
   const v1::JobSpec& s = *resolved;
-  auto out = s.kind() == v1::REPOSE ? detail::run_repose(s, control) : detail::run_feeder(s, control);
+  RunControl run_control = control;
+  run_control.vtk_every_s = s.snapshots().every_s();
+  if (run_control.vtk_every_s > 0 && run_control.vtk_dir.empty())
+    return invalid_argument("snapshots.every_s", "snapshots need a folder to go to (demrun --vtk-dir DIR; demd "
+                                                 "keeps them with the job for demctl files)");
+  if ((run_control.vtk_every > 0 || run_control.vtk_every_s > 0) && !run_control.vtk_dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(run_control.vtk_dir, ec);
+    if (ec) return Error{Error::Code::kIo, "vtk_dir", "cannot create " + run_control.vtk_dir + ": " + ec.message()};
+  }
+  auto out = s.kind() == v1::REPOSE ? detail::run_repose(s, run_control) : detail::run_feeder(s, run_control);
   if (!out.ok()) return out.error();
   detail::JobOutput& o = *out;
   v1::JobResult result = std::move(o.result);

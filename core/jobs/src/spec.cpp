@@ -73,6 +73,9 @@ constexpr Default kFeeder[] = {
     {"skin", "0.25"},
 };
 
+// The most snapshots a job may write (proto Snapshots).
+constexpr int kMaxSnapshots = 1000;
+
 constexpr Default kRepose[] = {
     {"settle_kinetic_energy", "1e-4"},
     {"overflow_fraction", "0.5"},
@@ -295,6 +298,20 @@ Result<v1::JobSpec> resolve_spec(const v1::JobSpec& spec) {
     DEM_CHECK(c.range("table_roughness", 0, 0.5, false, "particle diameters"));
   }
   DEM_CHECK(c.range("sim_time", 0, 1e4, true, "s"));
+
+  // Snapshots: at most kMaxSnapshots over the job's whole simulated time.
+  const double every = out.snapshots().every_s();
+  if (!(every >= 0) || !std::isfinite(every))
+    return invalid_argument("snapshots.every_s", "must be a finite number of seconds >= 0 (0 = no snapshots)");
+  if (every > 0) {
+    const double total = feeder ? p.fill_time() + p.sim_time() : p.sim_time() + p.settle_time_max();
+    if (total / every > kMaxSnapshots) {
+      std::ostringstream m;
+      m << "is " << every << " s: " << std::ceil(total / every) << " snapshots over the job's " << total
+        << " simulated s; at most " << kMaxSnapshots << " (every_s >= " << total / kMaxSnapshots << " s)";
+      return invalid_argument("snapshots.every_s", m.str());
+    }
+  }
   return out;
 }
 

@@ -40,6 +40,8 @@ class InletBarrel {
   // lies in the opening; the same test query() makes.
   bool in_window(double s, double phi) const { return in_opening(s, std::cos(phi), 1.0); }
   double radius() const { return radius_; }
+  // The barrel for pictures, its window left open.
+  void append_triangles(const SurfaceTiling& tiling, std::vector<Triangle>& out) const;
 
  private:
   // True when the point at axial position s, with components (a, b) along e1, e2 and

@@ -10,8 +10,6 @@
 
 namespace dem::geom {
 
-using Triangle = std::array<Vec3, 3>;
-
 enum class StlFormat { kAscii, kBinary };
 
 // Writes triangles as STL. Binary files carry `header` (truncated to 80 bytes, zero padded)
@@ -48,6 +46,7 @@ class TriangleMesh {
   int degenerate_skipped() const { return degenerate_skipped_; }
   Triangle triangle(int i) const { return {tris_[i].a, tris_[i].b, tris_[i].c}; }
   std::vector<Triangle> triangles() const;
+  void append_triangles(const SurfaceTiling&, std::vector<Triangle>& out) const;
   // Grid resolution (cells along x, y, z), for diagnostics.
   std::array<int, 3> grid_dims() const { return dims_; }
 

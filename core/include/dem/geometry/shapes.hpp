@@ -46,6 +46,8 @@ class Plane {
   }
   Aabb bounds() const;
   bool is_axisymmetric_about(const Vec3& axis_point, const Vec3& axis_dir) const;
+  // Triangles of the surface for pictures (SurfaceTiling), appended to `out`.
+  void append_triangles(const SurfaceTiling& tiling, std::vector<Triangle>& out) const;
 
   const Vec3& point() const { return point_; }
   const Vec3& normal() const { return normal_; }
@@ -64,6 +66,8 @@ class Disk {
   int query(const Vec3& p, double max_distance, SurfacePoint out[kMaxSurfacePoints]) const;
   Aabb bounds() const;
   bool is_axisymmetric_about(const Vec3& axis_point, const Vec3& axis_dir) const;
+  // Triangles of the surface for pictures (SurfaceTiling), appended to `out`.
+  void append_triangles(const SurfaceTiling& tiling, std::vector<Triangle>& out) const;
 
  private:
   Vec3 center_ = Vec3::Zero();
@@ -89,6 +93,8 @@ class Cylinder {
   int query(const Vec3& p, double max_distance, SurfacePoint out[kMaxSurfacePoints]) const;
   Aabb bounds() const;
   bool is_axisymmetric_about(const Vec3& axis_point, const Vec3& axis_dir) const;
+  // Triangles of the surface for pictures (SurfaceTiling), appended to `out`.
+  void append_triangles(const SurfaceTiling& tiling, std::vector<Triangle>& out) const;
 
  private:
   Vec3 axis_point_ = Vec3::Zero();
@@ -111,6 +117,8 @@ class Cone {
   int query(const Vec3& p, double max_distance, SurfacePoint out[kMaxSurfacePoints]) const;
   Aabb bounds() const;
   bool is_axisymmetric_about(const Vec3& axis_point, const Vec3& axis_dir) const;
+  // Triangles of the surface for pictures (SurfaceTiling), appended to `out`.
+  void append_triangles(const SurfaceTiling& tiling, std::vector<Triangle>& out) const;
 
  private:
   Vec3 axis_point_ = Vec3::Zero();
@@ -130,6 +138,8 @@ class BoxHopper {
   int query(const Vec3& p, double max_distance, SurfacePoint out[kMaxSurfacePoints]) const;
   Aabb bounds() const;
   bool is_axisymmetric_about(const Vec3& axis_point, const Vec3& axis_dir) const;
+  // Triangles of the surface for pictures (SurfaceTiling), appended to `out`.
+  void append_triangles(const SurfaceTiling& tiling, std::vector<Triangle>& out) const;
 
   static constexpr int kFaceCount = 4;
   // Corner k (0..3, going round the trapezoid) of face f.
@@ -170,6 +180,8 @@ class ScrewFlight {
   int query_reference(const Vec3& p, double max_distance, SurfacePoint out[kMaxSurfacePoints]) const;
   Aabb bounds() const;
   bool is_axisymmetric_about(const Vec3& axis_point, const Vec3& axis_dir) const;
+  // Triangles of the surface for pictures (SurfaceTiling), appended to `out`.
+  void append_triangles(const SurfaceTiling& tiling, std::vector<Triangle>& out) const;
 
   // dx/dphi of the flight surface in the body frame: c = handedness * pitch / (2 pi).
   // When the body turns by +alpha about +x, the flight surface seen at a fixed world angle

@@ -2,6 +2,9 @@
 // Interface every wall shape implements: the closest points of its surface to a query
 // point, in the shape's own (body) frame. Motion (rotation about an axis) is applied
 // outside, by transforming the query point into the body frame; shapes never move.
+#include <array>
+#include <vector>
+
 #include "dem/types.hpp"
 
 namespace dem::geom {
@@ -21,6 +24,16 @@ struct SurfacePoint {
 struct Aabb {
   Vec3 lo = Vec3::Constant(-1e300);
   Vec3 hi = Vec3::Constant(1e300);
+};
+
+using Triangle = std::array<Vec3, 3>;
+
+// How a shape is cut into triangles for pictures (snapshots for ParaView), never for
+// contacts: edges about `edge` long (each shape caps its counts), and the box that
+// bounds an unbounded shape (a plane) in the picture.
+struct SurfaceTiling {
+  double edge = 4e-3;
+  Aabb clip{Vec3::Constant(-0.5), Vec3::Constant(0.5)};
 };
 
 // Upper bound on how many surface points one query may return (a sphere in the corner

@@ -29,6 +29,7 @@ enum class Rpc {
   kCancelJob, kCancelSweep, kGetResults, kFitAlpha, kWhoAmI, kDeleteJob,
   kImportDataset, kGetDataset, kListDatasets,
   kPutEmulator, kGetEmulator, kListEmulators,
+  kListJobFiles, kGetJobFile,
 };
 Role required_role(Rpc rpc);
 const char* rpc_name(Rpc rpc);

@@ -32,6 +32,9 @@ struct ServerConfig {
   int64_t max_particles = 2000000;    // INVALID_ARGUMENT when a resolved spec asks for more
                                       // (repose: max_particles; feeders: estimated from the volume)
   std::string checkpoint_dir;         // "" = <db>.checkpoints
+  std::string files_dir;              // "" = <db>.files: each job's snapshots, job-<id>/
+  double max_job_file_bytes = 4e9;    // INVALID_ARGUMENT above: a job's most possible
+                                      // snapshot bytes (jobs::estimate_cost)
   double checkpoint_interval_s = 60;
   double progress_interval_s = 1.0;
 

@@ -19,12 +19,16 @@
 
 namespace dem::server {
 
+// Where job `job_id` keeps its files (snapshots) under `files_dir`.
+std::string job_files_dir(const std::string& files_dir, int64_t job_id);
+
 struct PoolConfig {
   int workers = 1;
   int threads_per_job = 0;          // OpenMP threads per job; 0 = the OpenMP default
   std::string checkpoint_dir;       // empty = no checkpoints
   double checkpoint_interval_s = 60;
   double progress_interval_s = 1.0;
+  std::string files_dir;            // each job's snapshots in files_dir/job-<id>
 };
 
 class WorkerPool {

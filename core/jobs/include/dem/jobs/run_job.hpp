@@ -32,9 +32,12 @@ struct RunControl {
   // Periodic checkpoint; a job whose checkpoint file exists resumes from it.
   std::string checkpoint_path;          // empty = no checkpoints
   double checkpoint_interval_s = 60.0;  // wall seconds between checkpoints
-  // Optional particle snapshots (VTK) every `vtk_every` steps into `vtk_dir`.
+  // Snapshots for ParaView (particles and walls, VTK XML, a .pvd time series) into
+  // `vtk_dir`: every `vtk_every` steps, and every spec.snapshots.every_s simulated seconds
+  // (run_job sets vtk_every_s from the spec).
   std::string vtk_dir;
   int64_t vtk_every = 0;
+  double vtk_every_s = 0;
 };
 
 // Applies the preset, validates every parameter (errors name the field, e.g.
@@ -47,6 +50,7 @@ struct CostEstimate {
   double particles = 0;       // most particles the job holds at once
   double steps = 0;           // time steps of its longest possible run
   double particle_steps = 0;  // particles x steps: the unit of the server's budgets
+  double snapshot_bytes = 0;  // most bytes its snapshots (spec.snapshots) can take
 };
 Result<CostEstimate> estimate_cost(const v1::JobSpec& resolved);
 
