@@ -137,20 +137,41 @@ std::string render(const Table& t, Format f) {
   return out.str();
 }
 
-Table results_table(const v1::GetResultsResponse& r, const std::vector<std::string>& axis_order) {
-  std::vector<std::string> axes = axis_order;
-  std::set<std::string> known(axes.begin(), axes.end());
+namespace {
+
+// What the result tables show: the swept parameters (the sweep's own order, then any
+// other in name order) and the result scalars in the order they first appear, with units.
+struct ResultColumns {
+  std::vector<std::string> axes;
   std::vector<std::string> scalars;
-  std::set<std::string> seen;
+  std::set<std::string> seen;  // the scalars, for lookup
+  std::map<std::string, std::string> units;
+};
+
+ResultColumns result_columns(const v1::GetResultsResponse& r, const std::vector<std::string>& axis_order) {
+  ResultColumns c;
+  c.axes = axis_order;
+  std::set<std::string> known(c.axes.begin(), c.axes.end());
   for (const auto& e : r.entries()) {
     std::vector<std::string> keys;
     for (const auto& [k, v] : e.sweep_point()) keys.push_back(k);
     std::sort(keys.begin(), keys.end());
     for (const auto& k : keys)
-      if (known.insert(k).second) axes.push_back(k);
-    for (const auto& s : e.result().scalars())
-      if (seen.insert(s.name()).second) scalars.push_back(s.name());
+      if (known.insert(k).second) c.axes.push_back(k);
+    for (const auto& s : e.result().scalars()) {
+      c.units[s.name()] = s.unit();
+      if (c.seen.insert(s.name()).second) c.scalars.push_back(s.name());
+    }
   }
+  return c;
+}
+
+}  // namespace
+
+Table results_table(const v1::GetResultsResponse& r, const std::vector<std::string>& axis_order) {
+  const ResultColumns rc = result_columns(r, axis_order);
+  const std::vector<std::string>& axes = rc.axes;
+  const std::vector<std::string>& scalars = rc.scalars;
   Table t;
   t.header = {"job_id", "state", "replicate"};
   t.header.insert(t.header.end(), axes.begin(), axes.end());
@@ -205,22 +226,11 @@ std::string stderr_field(const std::string& name) {
 
 Table readable_results_table(const v1::GetResultsResponse& r, const std::vector<std::string>& axis_order,
                              const std::vector<std::string>& columns, bool all) {
-  std::vector<std::string> axes = axis_order;
-  std::set<std::string> known(axes.begin(), axes.end());
-  std::vector<std::string> present;
-  std::set<std::string> seen;
-  std::map<std::string, std::string> units;
-  for (const auto& e : r.entries()) {
-    std::vector<std::string> keys;
-    for (const auto& [k, v] : e.sweep_point()) keys.push_back(k);
-    std::sort(keys.begin(), keys.end());
-    for (const auto& k : keys)
-      if (known.insert(k).second) axes.push_back(k);
-    for (const auto& s : e.result().scalars()) {
-      units[s.name()] = s.unit();
-      if (seen.insert(s.name()).second) present.push_back(s.name());
-    }
-  }
+  const ResultColumns rc = result_columns(r, axis_order);
+  const std::vector<std::string>& axes = rc.axes;
+  const std::vector<std::string>& present = rc.scalars;
+  const std::set<std::string>& seen = rc.seen;
+  const std::map<std::string, std::string>& units = rc.units;
   // The seed's outputs first: what the lab compares with its measurements.
   static const std::vector<std::string> kDefault = {"repose_angle_deg", "porosity",  "bulk_density_kg_m3",
                                                     "alpha_g_per_rev",  "feed_rate_g_s", "holdup_g",
@@ -282,19 +292,10 @@ Table readable_results_table(const v1::GetResultsResponse& r, const std::vector<
 
 Table summary_table(const v1::GetResultsResponse& r, const std::vector<std::string>& axis_order,
                     const std::vector<std::string>& columns, bool human) {
-  std::vector<std::string> axes = axis_order;
-  std::set<std::string> known(axes.begin(), axes.end());
-  std::vector<std::string> names = columns;
-  std::set<std::string> seen(names.begin(), names.end());
-  std::map<std::string, std::string> units;
-  for (const auto& e : r.entries()) {
-    for (const auto& [k, v] : e.sweep_point())
-      if (known.insert(k).second) axes.push_back(k);
-    for (const auto& s : e.result().scalars()) {
-      units[s.name()] = s.unit();
-      if (columns.empty() && seen.insert(s.name()).second) names.push_back(s.name());
-    }
-  }
+  ResultColumns rc = result_columns(r, axis_order);
+  const std::vector<std::string>& axes = rc.axes;
+  const std::vector<std::string> names = columns.empty() ? rc.scalars : columns;
+  std::map<std::string, std::string>& units = rc.units;
   // Points in the order they first appear; each point's values per column.
   std::vector<std::vector<std::string>> points;
   std::map<std::vector<std::string>, std::map<std::string, std::vector<double>>> values;

@@ -82,10 +82,7 @@ Result<PlotData> sweep_plot(const v1::GetResultsResponse& results, int64_t sweep
       ++missing;
       continue;
     }
-    if (kind == v1::JOB_KIND_UNSPECIFIED && !e.result().provenance().spec_json().empty())
-      kind = e.result().provenance().spec_json().find("LONG_FEEDER") != std::string::npos ? v1::LONG_FEEDER
-             : e.result().provenance().spec_json().find("SHORT_FEEDER") != std::string::npos ? v1::SHORT_FEEDER
-                                                                                              : v1::REPOSE;
+    if (kind == v1::JOB_KIND_UNSPECIFIED) kind = e.result().kind();
     std::string group;
     for (const auto& [k, v] : std::map<std::string, std::string>(e.sweep_point().begin(), e.sweep_point().end())) {
       if (k == x) continue;

@@ -12,7 +12,8 @@ namespace dem {
 // contact begins or ends, damping solved for the integrator, clamped dashpot and Bond
 // scaling of adhesion by default (issue 17). "2026.12-b" adhesion carried to the model's
 // size by the contact area (cohesive stress kept, `adhesion_scaling = area`) by default.
-// Earlier results carry no physics version.
-inline constexpr const char* kPhysicsVersion = "2026.12-b";
+// "2026.12-c" a repose heap settles until 99 % of its particles are still and is at rest
+// when 95 % are. Earlier results carry no physics version.
+inline constexpr const char* kPhysicsVersion = "2026.12-c";
 
 }  // namespace dem

@@ -34,13 +34,16 @@ constexpr double kCheckInterval = 0.05;    // s between overflow checks
 constexpr int kOverflowChecksInARow = 2;
 constexpr int kPourAttempts = 20;
 constexpr std::int64_t kEnergyEvery = 50;  // steps between kinetic-energy checks while settling
-// The heap has settled when this fraction of its particles is below the energy threshold.
-// A quantile, not the mean: without rolling resistance a few particles swing for ever on
-// an adhesive contact or rattle in a cage (at Bond number 21, 1 % of the particles carried
-// half the mean energy seconds after the heap stood still). Not a lower one: 0.1 s after
-// the pour the top 5 % of quick heaps were still running down the flank (mean energy
-// 50-100 times the threshold while the 95 % quantile was below it).
+// Settling is judged on quantiles of the particles' own kinetic energies, not on their
+// mean: without rolling resistance a few particles swing for ever on an adhesive contact
+// or rattle in a cage (at Bond number 21, 1 % of the particles carried half the mean
+// energy seconds after the heap stood still). The heap settles until 99 % of its
+// particles are below the threshold (or settle_time_max); it counts as at rest when 95 %
+// are, which the cohesive quick heaps reach while their swinging 1 % never does. Only
+// stopping at 95 % would be too early: 0.1 s after the pour the top 5 % of quick heaps
+// were still running down the flank.
 constexpr double kSettledQuantile = 0.99;
+constexpr double kAtRestQuantile = 0.95;
 // The overflow check starts once the table holds a heap of at least this angle (tan of it,
 // as a particle count for a cone of the table's radius): before that, particles rolling
 // off a thin first layer would look like an overflow.
@@ -209,16 +212,16 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
     const double n = double(sys.live_particles());
     return n > 0 ? sys.kinetic_energy() / n / energy_unit : 0.0;
   };
-  // The kSettledQuantile quantile of the particles' own kinetic energies, in m g d.
+  // A quantile of the particles' own kinetic energies (translation and spin), in m g d.
   std::vector<double> energies;
-  auto kinetic_quantile_rel = [&]() {
+  auto kinetic_quantile_rel = [&](double quantile) {
     const Particles& pa = sys.particles();
     energies.clear();
     for (std::size_t i = 0; i < pa.size(); ++i)
       if (pa.inv_mass[i] != 0)
         energies.push_back(0.5 * pa.mass[i] * pa.v[i].squaredNorm() + 0.5 / pa.inv_inertia[i] * pa.w[i].squaredNorm());
     if (energies.empty()) return 0.0;
-    const auto k = energies.begin() + std::ptrdiff_t(kSettledQuantile * double(energies.size() - 1));
+    const auto k = energies.begin() + std::ptrdiff_t(quantile * double(energies.size() - 1));
     std::nth_element(energies.begin(), k, energies.end());
     return *k / energy_unit;
   };
@@ -262,7 +265,7 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
         }
       }
     } else if (phase == "settling" && sys.step_count() % kEnergyEvery == 0) {
-      ke_rel = kinetic_quantile_rel();
+      ke_rel = kinetic_quantile_rel(kSettledQuantile);
       if (ke_rel < p.settle_kinetic_energy() || sys.time() >= pour_end + p.settle_time_max() - 0.5 * dt) {
         settle_end = sys.time();
         phase = "done";
@@ -340,8 +343,11 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
   add_scalar(r, "pour_time_s", pour_end, "s");
   add_scalar(r, "settle_time_s", settle_end - pour_end, "s");
   add_scalar(r, "funnel_removed_particles", double(funnel_removed), "1");
-  add_scalar(r, "settled", ke_rel >= 0 && ke_rel < p.settle_kinetic_energy() ? 1.0 : 0.0, "1");
+  const double at_rest_rel = kinetic_quantile_rel(kAtRestQuantile);
+  const bool at_rest = ke_rel >= 0 && at_rest_rel < p.settle_kinetic_energy();
+  add_scalar(r, "settled", at_rest ? 1.0 : 0.0, "1");
   add_scalar(r, "kinetic_energy_rel", kinetic_rel(), "1");
+  add_scalar(r, "kinetic_energy_p95_rel", at_rest_rel, "1");
   add_scalar(r, "kinetic_energy_p99_rel", ke_rel, "1");
   add_scalar(r, "heap_apex_height_m", have_heap ? heap.mean_intercept : std::nan(""), "m");
   add_scalar(r, "coarse_grain_ratio", model->coarse_grain_ratio, "1");
@@ -362,7 +368,12 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
   notes.push_back(std::to_string(funnel_removed) + " particles still in the funnel when the pour stopped were taken away");
   notes.push_back("pour stopped at t = " + fmt(pour_end) + " s: " + stop_reason + "; settled to kinetic energy " +
                   fmt(ke_rel) + " m g d or less on 99 % of the particles at t = " + fmt(settle_end) + " s");
-  if (!(ke_rel < p.settle_kinetic_energy())) notes.push_back("the heap did not reach the settling threshold within settle_time_max");
+  if (!at_rest) {
+    notes.push_back("the heap did not reach the settling threshold within settle_time_max");
+  } else if (!(ke_rel < p.settle_kinetic_energy())) {
+    notes.push_back("at rest but for its fastest 1 % (particles swinging on adhesive contacts or rattling): " +
+                    fmt(ke_rel) + " m g d at the 99 % quantile");
+  }
   out.wall_seconds = guard.total_wall_seconds();
   out.sim_time = sys.time();
   out.particle_steps = sys.stats().particle_steps;
