@@ -6,6 +6,8 @@
 #include <atomic>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <map>
 
 #include "dem/jobs/run_job.hpp"
@@ -171,6 +173,54 @@ TEST(ShortFeederJob, CancelWritesACheckpointAndTheResumedRunMatchesBitForBit) {
   ASSERT_FALSE(wrong.ok());
   EXPECT_EQ(wrong.error().field, "checkpoint_path");
   std::filesystem::remove(ckpt);
+}
+
+// Snapshots of a job cancelled half way and resumed from its checkpoint: the series is
+// the uninterrupted run's, file for file and byte for byte (docs/jobs.md, "Snapshots").
+TEST(ShortFeederJob, SnapshotsOfAResumedRunAreTheUninterruptedRunsSeries) {
+  namespace fs = std::filesystem;
+  v1::JobSpec spec = test_spec(v1::SHORT_FEEDER);
+  spec.mutable_params()->set_sim_time(0.1);
+  spec.mutable_snapshots()->set_every_s(0.02);
+  const fs::path root = fs::path(testing::TempDir()) / "snapshots_resume";
+  fs::remove_all(root);
+  jobs::RunControl whole;
+  whole.threads = 1;
+  whole.vtk_dir = (root / "whole").string();
+  ASSERT_TRUE(jobs::run_job(spec, whole).ok());
+
+  std::atomic<bool> cancel{false};
+  jobs::RunControl c;
+  c.threads = 1;
+  c.cancel = &cancel;
+  c.checkpoint_path = (root / "job.ckpt").string();
+  c.checkpoint_interval_s = 1e9;
+  c.progress_interval_s = 0;
+  c.vtk_dir = (root / "resumed").string();
+  c.on_progress = [&](const jobs::Progress& p) {
+    if (p.phase == "turning" && p.fraction > 0.6) cancel = true;
+  };
+  ASSERT_EQ(jobs::run_job(spec, c).error().code, Error::Code::kCancelled);
+  cancel = false;
+  c.on_progress = {};
+  ASSERT_TRUE(jobs::run_job(spec, c).ok());
+
+  auto files = [](const fs::path& dir) {
+    std::map<std::string, std::string> out;
+    for (const auto& e : fs::directory_iterator(dir)) {
+      std::ifstream in(e.path(), std::ios::binary);
+      out[e.path().filename().string()] = std::string(std::istreambuf_iterator<char>(in), {});
+    }
+    return out;
+  };
+  const auto a = files(root / "whole"), b = files(root / "resumed");
+  ASSERT_GE(a.size(), 10u) << "particles and screw at 5 times, the fixed walls, the series";
+  ASSERT_EQ(a.size(), b.size());
+  for (const auto& [name, bytes] : a) {
+    ASSERT_TRUE(b.count(name)) << name << " missing after the resume";
+    EXPECT_TRUE(b.at(name) == bytes) << name << " differs after the resume";
+  }
+  fs::remove_all(root);
 }
 
 TEST(LongFeederJob, TestPresetRunsEndToEnd) {

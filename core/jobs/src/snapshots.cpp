@@ -51,7 +51,7 @@ Status SnapshotWriter::start(const System& sys) {
   }
   have_fixed_ = !fixed.empty();
   if (have_fixed_)
-    if (Status s = io::write_triangles_vtp((dir / "walls_fixed.vtp").string(), fixed, fixed_wall, sys.time()); !s.ok())
+    if (Status s = io::write_triangles_vtp((dir / "walls_fixed.vtp").string(), fixed, fixed_wall, 0.0); !s.ok())
       return s;
   if (every_s_ > 0) next_index_ = std::int64_t(std::ceil(sys.time() / every_s_ - 1e-9));
   return Status::Ok();
