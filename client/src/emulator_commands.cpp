@@ -1,4 +1,5 @@
 #include "emulator_commands.hpp"
+#include "session.hpp"
 
 #include <chrono>
 #include <cmath>
@@ -18,9 +19,6 @@
 namespace dem::client {
 namespace {
 
-constexpr int kExitOk = 0;
-constexpr int kExitFailed = 1;
-constexpr int kExitUsage = 2;
 constexpr int kMaxSweepPoints = 500;
 
 // Notes that make a finished run's numbers no measurement (docs/loop.md): a feeder that
@@ -300,7 +298,7 @@ int emulator_build(Connection& c, const EmulatorBuildOptions& o) {
     for (auto e : d.experiments) {
       const auto runs = d.design_runs(e);
       auto jobs = jobs_with_tag(c, tag_of(d.name, e));
-      if (!jobs.ok()) return std::cerr << "demctl: " << jobs.error().message << "\n", kExitFailed;
+      if (!jobs.ok()) return std::cerr << "demctl: " << jobs.error().message << "\n", kExitJobFailed;
       matched[e] = match_jobs(*jobs, runs, d.preset);
       for (const auto& [key, job] : matched[e]) design_jobs.push_back(job);
       std::vector<loop::EmulatorRun> missing;
@@ -322,7 +320,7 @@ int emulator_build(Connection& c, const EmulatorBuildOptions& o) {
       }
       if (!submitted && !missing.empty()) {
         if (auto st = submit_missing(c, d, e, missing, o); !st.ok())
-          return std::cerr << "demctl: " << st.error().message << "\n", kExitFailed;
+          return std::cerr << "demctl: " << st.error().message << "\n", kExitJobFailed;
         submitted_now = true;
       }
     }
@@ -342,7 +340,7 @@ int emulator_build(Connection& c, const EmulatorBuildOptions& o) {
       auto it = matched[e].find({run.point, run.seed});
       if (it != matched[e].end()) {
         if (auto st = fill_run(c, run, it->second); !st.ok())
-          return std::cerr << "demctl: " << st.error().message << "\n", kExitFailed;
+          return std::cerr << "demctl: " << st.error().message << "\n", kExitJobFailed;
       } else if (auto kept = carried[e].find({run.point, run.seed}); kept != carried[e].end()) {
         run = kept->second;
       }
@@ -352,7 +350,7 @@ int emulator_build(Connection& c, const EmulatorBuildOptions& o) {
   for (const auto& r : d.runs)
     if (r.state == "succeeded") d.physics_version = r.physics_version;
   auto em = loop::Emulator::fit(d);
-  if (!em.ok()) return std::cerr << "demctl: " << em.error().to_string() << "\n", kExitFailed;
+  if (!em.ok()) return std::cerr << "demctl: " << em.error().to_string() << "\n", kExitJobFailed;
   if (!o.out.empty()) {
     std::ofstream(o.out) << loop::to_json(d).dump(1) << "\n";
     std::cerr << "demctl: wrote " << o.out << "\n";
@@ -366,9 +364,9 @@ int emulator_show(Connection& c, const std::string& which) {
   const bool file =
       which.find('/') != std::string::npos || (which.size() > 5 && which.substr(which.size() - 5) == ".json");
   auto d = file ? read_file(which) : fetch(c, which);
-  if (!d.ok()) return std::cerr << "demctl: " << d.error().to_string() << "\n", kExitFailed;
+  if (!d.ok()) return std::cerr << "demctl: " << d.error().to_string() << "\n", kExitJobFailed;
   auto em = loop::Emulator::fit(*d);
-  if (!em.ok()) return std::cerr << "demctl: " << em.error().to_string() << "\n", kExitFailed;
+  if (!em.ok()) return std::cerr << "demctl: " << em.error().to_string() << "\n", kExitJobFailed;
   print_summary(*d, &*em, c.format);
   return kExitOk;
 }
@@ -376,10 +374,10 @@ int emulator_show(Connection& c, const std::string& which) {
 int emulator_export(Connection& c, const std::string& name, const std::string& path) {
   std::string text;
   auto d = fetch(c, name, &text);
-  if (!d.ok()) return std::cerr << "demctl: " << d.error().to_string() << "\n", kExitFailed;
+  if (!d.ok()) return std::cerr << "demctl: " << d.error().to_string() << "\n", kExitJobFailed;
   std::ofstream out(path);
   out << text << (text.empty() || text.back() != '\n' ? "\n" : "");
-  if (!out) return std::cerr << "demctl: cannot write " << path << "\n", kExitFailed;
+  if (!out) return std::cerr << "demctl: cannot write " << path << "\n", kExitJobFailed;
   std::cerr << "demctl: wrote " << path << " (" << d->runs.size() << " runs)\n";
   return kExitOk;
 }

@@ -1,4 +1,5 @@
 #include "files_command.hpp"
+#include "session.hpp"
 
 #include <filesystem>
 #include <fstream>
@@ -9,8 +10,6 @@
 namespace dem::client {
 namespace {
 
-constexpr int kExitOk = 0;
-constexpr int kExitFailed = 1;
 
 std::string megabytes(int64_t bytes) {
   char buf[32];
@@ -87,19 +86,25 @@ int files_command(Connection& c, const FilesOptions& o) {
   if (list.files_size() == 0) {
     std::cerr << "demctl: job " << o.job_id << " has no files"
               << (running ? " yet" : " (submit it with --snapshots SECONDS to get particle snapshots)") << "\n";
-    return running ? kExitOk : kExitFailed;
+    return running ? kExitOk : kExitJobFailed;
   }
   const std::string dir = o.out_dir.empty() ? "job-" + std::to_string(o.job_id) : o.out_dir;
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
   if (ec) {
     std::cerr << "demctl: cannot create " << dir << ": " << ec.message() << "\n";
-    return kExitFailed;
+    return kExitJobFailed;
   }
   int64_t fetched = 0, kept = 0;
   int n = 0;
   for (const auto& f : list.files()) {
     ++n;
+    // A name is a plain file name: a server cannot make us write outside the folder.
+    if (f.name().empty() || f.name().find('/') != std::string::npos || f.name().front() == '.') {
+      std::cerr << "demctl: the server listed a file named \"" << f.name().substr(0, 80)
+                << "\", not a plain file name; stopped\n";
+      return kExitJobFailed;
+    }
     const std::string path = (std::filesystem::path(dir) / f.name()).string();
     int64_t have = std::filesystem::exists(path, ec) ? int64_t(std::filesystem::file_size(path, ec)) : 0;
     // The index and the series are rewritten as snapshots come: always fetched whole.
@@ -116,11 +121,11 @@ int files_command(Connection& c, const FilesOptions& o) {
     if (end < 0) {
       std::cerr << "demctl: stopped at " << f.name() << " (" << n << " of " << list.files_size()
                 << "); run the same command again to resume\n";
-      return kExitFailed;
+      return kExitJobFailed;
     }
     if (end != f.size()) {
       std::cerr << "demctl: " << f.name() << " has " << end << " bytes, the server listed " << f.size() << "\n";
-      return kExitFailed;
+      return kExitJobFailed;
     }
     fetched += end - have;
     std::cerr << "\rdemctl: " << n << "/" << list.files_size() << " files, " << megabytes(fetched) << " fetched"

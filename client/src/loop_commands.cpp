@@ -1,4 +1,5 @@
 #include "loop_commands.hpp"
+#include "session.hpp"
 
 #include <cmath>
 #include <fstream>
@@ -19,9 +20,6 @@ namespace dem::client {
 
 namespace {
 
-constexpr int kExitOk = 0;
-constexpr int kExitFailed = 1;  // the loop or a run failed
-constexpr int kExitUsage = 2;
 
 std::unique_ptr<ServerSimulator> make_simulator(Connection& c, const DemLoopFlags& dem, const std::string& tag) {
   ServerSimulatorOptions o;
@@ -195,9 +193,9 @@ namespace {
 int run_emulator_loop_command(Connection& c, const v1::Dataset& d, const loop::Dataset& ds, const DemLoopFlags& dem,
                               const loop::RunFlags& run, const std::string& command) {
   auto data = fetch_emulator(c, dem.emulator);
-  if (!data.ok()) return std::cerr << "demctl: --emulator: " << data.error().to_string() << "\n", kExitFailed;
+  if (!data.ok()) return std::cerr << "demctl: --emulator: " << data.error().to_string() << "\n", kExitJobFailed;
   auto em = loop::Emulator::fit(*data);
-  if (!em.ok()) return std::cerr << "demctl: --emulator: " << em.error().to_string() << "\n", kExitFailed;
+  if (!em.ok()) return std::cerr << "demctl: --emulator: " << em.error().to_string() << "\n", kExitJobFailed;
   loop::EmulatorLoopOptions o;
   o.bootstrap = dem.bootstrap;
   o.power_datasets = dem.power_datasets;
@@ -217,7 +215,7 @@ int run_emulator_loop_command(Connection& c, const v1::Dataset& d, const loop::D
             << data->runs.size() << " DEM runs; no new runs), bootstrap " << o.bootstrap << ", power datasets "
             << o.power_datasets << "\n";
   auto rep = loop::run_emulator_loop(ds, *em, o);
-  if (!rep.ok()) return std::cerr << "demctl: loop failed: " << rep.error().to_string() << "\n", kExitFailed;
+  if (!rep.ok()) return std::cerr << "demctl: loop failed: " << rep.error().to_string() << "\n", kExitJobFailed;
   if (!run.quiet) std::cout << rep->text();
   nlohmann::json j = rep->to_json();
   if (dem.confirm) {
@@ -226,7 +224,7 @@ int run_emulator_loop_command(Connection& c, const v1::Dataset& d, const loop::D
     on_dem.sets.clear();
     auto sim = make_simulator(c, on_dem, "loop " + ds.name + " / confirmation on " + dem.emulator);
     auto conf = loop::confirm_on_simulator(*rep, *em, ds, *sim, data->seeds, dem.confirm_runs);
-    if (!conf.ok()) return std::cerr << "demctl: confirmation: " << conf.error().to_string() << "\n", kExitFailed;
+    if (!conf.ok()) return std::cerr << "demctl: confirmation: " << conf.error().to_string() << "\n", kExitJobFailed;
     if (!run.quiet) std::cout << conf->text();
     j["confirmation"] = conf->to_json();
     j["confirmation"]["new_runs"] = sim->cost().simulations;
@@ -238,9 +236,9 @@ int run_emulator_loop_command(Connection& c, const v1::Dataset& d, const loop::D
   j["dataset_sha256"] = d.sha256();
   j["emulator_physics_version"] = data->physics_version;
   if (!run.json.empty() && !(std::ofstream(run.json) << j.dump(2) << "\n"))
-    return std::cerr << "demctl: cannot write " << run.json << "\n", kExitFailed;
+    return std::cerr << "demctl: cannot write " << run.json << "\n", kExitJobFailed;
   if (!run.text.empty() && !(std::ofstream(run.text) << rep->text()))
-    return std::cerr << "demctl: cannot write " << run.text << "\n", kExitFailed;
+    return std::cerr << "demctl: cannot write " << run.text << "\n", kExitJobFailed;
   return kExitOk;
 }
 
@@ -261,11 +259,11 @@ int run_loop_command(Connection& c, const std::string& which, const DemLoopFlags
             << " measurements), DEM preset " << dem.preset << ", at most " << opt->max_simulations
             << " simulations\n";
   auto rep = loop::run_loop(ds, *sim, *opt);
-  if (!rep.ok()) return std::cerr << "demctl: loop failed: " << rep.error().to_string() << "\n", kExitFailed;
+  if (!rep.ok()) return std::cerr << "demctl: loop failed: " << rep.error().to_string() << "\n", kExitJobFailed;
   rep->reproduction["dataset_id"] = d.id();
   rep->reproduction["dataset_sha256"] = d.sha256();
   if (auto st = loop::write_loop_outputs(*rep, ds, run, command, DEM_CODE_VERSION); !st.ok())
-    return std::cerr << "demctl: " << st.error().to_string() << "\n", kExitFailed;
+    return std::cerr << "demctl: " << st.error().to_string() << "\n", kExitJobFailed;
   return kExitOk;
 }
 
@@ -278,14 +276,14 @@ int synth_command(Connection& c, const loop::SynthFlags& flags, const DemLoopFla
   for (const auto& [k, v] : fixed_options) spec->options.emplace(k, v);
   auto sim = make_simulator(c, dem, "synth " + flags.out);
   auto res = loop::synthesize(*spec, *sim);
-  if (!res.ok()) return std::cerr << "demctl: synth failed: " << res.error().to_string() << "\n", kExitFailed;
+  if (!res.ok()) return std::cerr << "demctl: synth failed: " << res.error().to_string() << "\n", kExitJobFailed;
   res->truth["simulator"] = sim->describe();
   const auto cost = sim->cost();
   res->truth["simulations"] = cost.simulations;
   res->truth["reused"] = cost.reused;
   res->truth["wall_s"] = cost.wall_s;
   if (auto st = loop::write_synth_outputs(*res, flags, command, DEM_CODE_VERSION); !st.ok())
-    return std::cerr << "demctl: " << st.error().to_string() << "\n", kExitFailed;
+    return std::cerr << "demctl: " << st.error().to_string() << "\n", kExitJobFailed;
   if (!import_as.empty()) return import_dataset(c, flags.out, import_as, "demctl synth (truth: " + flags.truth + ")", dem.owner);
   return kExitOk;
 }
