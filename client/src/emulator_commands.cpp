@@ -22,8 +22,9 @@ namespace {
 constexpr int kMaxSweepPoints = 500;
 
 // Notes that make a finished run's numbers no measurement (docs/loop.md): a feeder that
-// never reached a steady state or discharged nothing (arched), a heap that never settled.
-constexpr const char* kMissingDataNotes[] = {"NOT AT STEADY STATE", "no steady state detected",
+// never reached a steady state or discharged nothing (arched), a heap that never settled
+// or that is not the tester's heap (the pour stopped before it overflowed its table).
+constexpr const char* kMissingDataNotes[] = {"NOT AT STEADY STATE", "NOT A MEASUREMENT", "no steady state detected",
                                              "nothing was discharged", "the heap did not reach the settling threshold"};
 
 std::string tag_of(const std::string& name, loop::Experiment e) {

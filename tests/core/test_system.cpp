@@ -802,3 +802,65 @@ TEST(MovingWalls, TurningStlMeshDragsARestingSphere) {
   EXPECT_LT(slip.norm(), 0.02 * surface.norm());
   std::filesystem::remove(path);
 }
+
+// A frictional bed at the jobs' time step (0.06 of the collision time, e = 0.1, mu = 0.7)
+// must come to rest. With the tangential dashpot as strong as the normal one
+// (gamma_t = gamma_n) it does not: a sticking contact damps its particles' spins at a
+// rate 2.5 gamma_t / m each, and in a bed where most contacts stick the explicit step
+// over-corrects the spins of neighbours turning together (rate x dt above 2 with five or
+// six contacts); the spins ring, contacts slip now and then, and the bed creeps for ever
+// (a quick repose heap at mu 0.71 still crept 0.1 d per 0.25 s 1.5 s after its pour; at
+// half the step, or with gamma_t = (2/7) gamma_n, it was still within 0.5 s). The default,
+// gamma_t = (2/7) gamma_n, gives a sphere's tangential oscillation the damping ratio of
+// its normal one (its tangential effective mass is 2/7 of the normal one).
+TEST(Stability, AFrictionalBedAtTheJobsStepComesToRest) {
+  const double d = 3e-3, r = 0.5 * d, m = test::sphere_mass(r), g = 9.81;
+  auto quantile95 = [&](double damping_ratio) {
+    SystemConfig c = test::base_config();
+    c.gravity = Vec3(0, 0, -g);
+    c.domain_lo = Vec3(-0.02, -0.02, -0.01);
+    c.domain_hi = Vec3(0.02, 0.02, 0.08);
+    c.skin = 0.15 * d;
+    for (contact::InteractionParams* ip : {&c.pp, &c.pw}) {
+      ip->normal.stiffness = 7000;
+      ip->normal.restitution = 0.1;
+      ip->normal.law = contact::DashpotLaw::kClamped;
+      ip->tangential.friction = 0.7;
+      ip->tangential.damping_ratio = damping_ratio;
+      contact::finalize(*ip);
+    }
+    c.dt = 0.06 * contact::step_time_scale(7000, 0.5 * m);
+    c.threads = 1;
+    auto sys = test::make(c);
+    const double half = 0.009;  // a 6 x 6 d box
+    test::add_plane(*sys, Vec3::Zero(), Vec3::UnitZ());
+    test::add_plane(*sys, Vec3(-half, 0, 0), Vec3::UnitX());
+    test::add_plane(*sys, Vec3(half, 0, 0), -Vec3::UnitX());
+    test::add_plane(*sys, Vec3(0, -half, 0), Vec3::UnitY());
+    test::add_plane(*sys, Vec3(0, half, 0), -Vec3::UnitY());
+    std::uint64_t jitter = 12345;
+    for (int k = 0; k < 8; ++k)
+      for (int i = 0; i < 5; ++i)
+        for (int j = 0; j < 5; ++j) {
+          jitter = jitter * 6364136223846793005ULL + 1442695040888963407ULL;
+          const double dx = 0.1 * d * (double(jitter >> 40) / double(1ULL << 24) - 0.5);
+          EXPECT_TRUE(sys->add_particle(Vec3(-half + d * (0.6 + 1.15 * i) + dx, -half + d * (0.6 + 1.15 * j) - dx,
+                                             d * (0.6 + 1.2 * k)),
+                                        Vec3::Zero(), r)
+                          .ok());
+        }
+    EXPECT_TRUE(sys->run(std::int64_t(0.5 / c.dt)).ok());
+    const Particles& p = sys->particles();
+    std::vector<double> e;
+    for (std::size_t i = 0; i < p.size(); ++i)
+      e.push_back((0.5 * p.mass[i] * p.v[i].squaredNorm() + 0.5 / p.inv_inertia[i] * p.w[i].squaredNorm()) / (m * g * d));
+    std::sort(e.begin(), e.end());
+    return e[std::size_t(0.95 * double(e.size() - 1))];
+  };
+  // The repose job's threshold for a heap at rest is 1e-4 m g d.
+  const double with_default = quantile95(contact::TangentialParams{}.damping_ratio);
+  EXPECT_LT(with_default, 1e-6) << "kinetic energy 95 % quantile after 0.5 s, in m g d";
+  const double as_strong_as_normal = quantile95(1.0);
+  std::printf("kinetic energy 95 %% quantile after 0.5 s: %.3g m g d (gamma_t = 2/7 gamma_n), %.3g (gamma_t = gamma_n)\n", with_default, as_strong_as_normal);
+  EXPECT_GT(as_strong_as_normal, 1e-4) << "the reason for the default is gone: gamma_t = gamma_n now comes to rest";
+}

@@ -92,6 +92,17 @@ TEST(ReposeJob, TestPresetGivesAFiniteAngleAndPackingInsidePhysicalBounds) {
   auto again = run(spec, 1);
   ASSERT_TRUE(again.ok());
   EXPECT_EQ(scalars(*again), m);
+
+  // The fixed funnel (pour_drop_diameters = 0) pours a heap too.
+  v1::JobSpec funnel = spec;
+  funnel.mutable_params()->set_pour_drop_diameters(0);
+  auto f = run(funnel);
+  ASSERT_TRUE(f.ok()) << f.error().to_string();
+  auto mf = scalars(*f);
+  EXPECT_GT(mf["heap_particles"], 20);
+  EXPECT_TRUE(std::isfinite(mf["repose_angle_deg"]));
+  EXPECT_GT(mf["funnel_removed_particles"], 0) << "the funnel held powder when the pour stopped";
+  EXPECT_NE(mf["repose_angle_deg"], m["repose_angle_deg"]);
 }
 
 TEST(ShortFeederJob, TestPresetDischargesWithAlphaBelowTheGeometricBound) {
@@ -235,4 +246,72 @@ TEST(LongFeederJob, TestPresetRunsEndToEnd) {
   EXPECT_GT(m["alpha_g_per_rev"], 0);
   EXPECT_GT(m["holdup_g"], scalars(short_feeder_result())["holdup_g"]) << "a longer trough holds more";
   expect_provenance(*r, spec);
+}
+
+// At the test preset the barrel's pre-fill is above its steady fill and still emptying
+// when the planned windows end (drift -22 %): the run adds feed windows one at a time
+// while its hold-up drifts (docs/jobs.md, "Presets"), measures its last windows, and a run
+// cancelled in an added window resumes to the same numbers. Without the extra windows the
+// same run is flagged NOT AT STEADY STATE.
+TEST(ShortFeederJob, ADriftingHoldUpRunsOnWindowByWindowAndResumesBitForBit) {
+  v1::JobSpec spec = test_spec(v1::SHORT_FEEDER);
+  spec.mutable_params()->set_max_extra_windows(0);
+  auto planned = run(spec);
+  ASSERT_TRUE(planned.ok()) << planned.error().to_string();
+  auto m0 = scalars(*planned);
+  EXPECT_EQ(m0["extra_windows"], 0);
+  ASSERT_GT(std::abs(m0["holdup_drift_fraction"]), 0.05) << "the barrel must still be drifting, or this test shows nothing";
+  bool flagged = false;
+  for (const auto& n : planned->provenance().notes()) flagged |= n.find("NOT AT STEADY STATE") != std::string::npos;
+  EXPECT_TRUE(flagged);
+
+  constexpr int kMaxExtra = 4;
+  spec.mutable_params()->set_max_extra_windows(kMaxExtra);
+  auto resolved = jobs::resolve_spec(spec);
+  ASSERT_TRUE(resolved.ok());
+  const double window = resolved->params().feed_window() / resolved->params().rpm_scale();
+  const double planned_end = resolved->params().fill_time() + resolved->params().sim_time();
+  auto longer = run(spec);
+  ASSERT_TRUE(longer.ok()) << longer.error().to_string();
+  auto m = scalars(*longer);
+  ASSERT_GE(m["extra_windows"], 1);
+  ASSERT_LE(m["extra_windows"], kMaxExtra);
+  EXPECT_NEAR(longer->provenance().sim_time(), planned_end + m["extra_windows"] * window, 2 * longer->provenance().dt());
+  EXPECT_LT(std::abs(m["holdup_drift_fraction"]), std::abs(m0["holdup_drift_fraction"]));
+  if (m["extra_windows"] < kMaxExtra) {
+    EXPECT_LE(std::abs(m["holdup_drift_fraction"]), 0.05);
+  }
+  // The windows measured are the last ones, after the planned start-up and the added windows.
+  const double start_up = resolved->params().transient_revolutions() / (0.8 * 33);
+  EXPECT_GE(m["steady_start_s"], start_up + m["extra_windows"] * window - 2 * longer->provenance().dt());
+
+  // The cost bound counts every window the run may add.
+  auto cost0 = jobs::estimate_cost(*resolved);
+  v1::JobSpec none = *resolved;
+  none.mutable_params()->set_max_extra_windows(0);
+  auto cost_none = jobs::estimate_cost(none);
+  ASSERT_TRUE(cost0.ok() && cost_none.ok());
+  EXPECT_NEAR(cost0->steps - cost_none->steps, kMaxExtra * window / longer->provenance().dt(), 2);
+
+  // Cancelled in an added window, resumed: the same numbers.
+  const std::string ckpt = testing::TempDir() + "short_feeder_run_on.ckpt";
+  std::filesystem::remove(ckpt);
+  std::atomic<bool> cancel{false};
+  jobs::RunControl c;
+  c.threads = 1;
+  c.cancel = &cancel;
+  c.checkpoint_path = ckpt;
+  c.checkpoint_interval_s = 1e9;
+  c.progress_interval_s = 0;
+  c.on_progress = [&](const jobs::Progress& p) {
+    if (p.sim_time > planned_end + 0.5 * window) cancel = true;
+  };
+  ASSERT_EQ(jobs::run_job(spec, c).error().code, Error::Code::kCancelled);
+  cancel = false;
+  c.on_progress = {};
+  auto resumed = jobs::run_job(spec, c);
+  ASSERT_TRUE(resumed.ok()) << resumed.error().to_string();
+  EXPECT_TRUE(resumed->provenance().resumed());
+  EXPECT_EQ(scalars(*resumed), m);
+  std::filesystem::remove(ckpt);
 }

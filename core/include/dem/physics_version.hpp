@@ -13,7 +13,11 @@ namespace dem {
 // scaling of adhesion by default (issue 17). "2026.12-b" adhesion carried to the model's
 // size by the contact area (cohesive stress kept, `adhesion_scaling = area`) by default.
 // "2026.12-c" a repose heap settles until 99 % of its particles are still and is at rest
-// when 95 % are. Earlier results carry no physics version.
-inline constexpr const char* kPhysicsVersion = "2026.12-c";
+// when 95 % are. "2026.12-d" the tangential dashpot at 2/7 of the normal one (a frictional
+// bed rests at the jobs' step); the repose tester's table randomly rough and, at quick and
+// paper, its powder poured from a point 3 d above the heap's top; a feeder whose hold-up
+// still drifts runs on window by window (max_extra_windows), its drift measured over its
+// last windows. Earlier results carry no physics version.
+inline constexpr const char* kPhysicsVersion = "2026.12-d";
 
 }  // namespace dem

@@ -233,6 +233,23 @@ Sample sample_from_json(const nlohmann::json& j) {
   return s;
 }
 
+// The hold-up's drift over the samples from t_from on, as a fraction of the discharge
+// rate over the same samples (mass balance: 0 at steady state); NaN when nothing left.
+double holdup_drift_since(const std::vector<Sample>& samples, double t_from) {
+  std::vector<double> t, held, out;
+  for (const Sample& x : samples)
+    if (x.t + 1e-12 >= t_from) {
+      t.push_back(x.t);
+      held.push_back(x.holdup);
+      out.push_back(x.discharged);
+    }
+  if (t.size() < 3) return std::nan("");
+  auto held_fit = analysis::fit_line(t, held);
+  auto out_fit = analysis::fit_line(t, out);
+  if (!held_fit.ok() || !out_fit.ok() || !(out_fit->slope > 0)) return std::nan("");
+  return held_fit->slope / out_fit->slope;
+}
+
 // The trough probe: a box under the shaft spanning whole pitches in the middle of the
 // conveying section, inside the barrel; the flight fills thickness/pitch of it in the
 // annulus r_s..r_o, whatever its angle (see make_geometry).
@@ -304,7 +321,10 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
   const double window_model = p.feed_window() / p.rpm_scale();  // the seed's 5 physical s
   const double sample_dt = std::max(dt, window_model / kSamplesPerWindow);
   const double fill_time = p.fill_time();
-  const double t_end = fill_time + p.sim_time();
+  // The planned end; a run whose hold-up still drifts over its last steady_windows feed
+  // windows there adds one window at a time, at most max_extra_windows of them.
+  double t_end = fill_time + p.sim_time();
+  const int max_extra = int(p.max_extra_windows());
   const Probe probe = make_probe(g);
   const double v_p = sphere_volume(model->diameter);
   const std::string hash = spec_hash(spec);
@@ -323,6 +343,7 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
   double torque_sum = 0;
   std::int64_t torque_steps = 0;
   double prefill_asked = 0, prefill_placed = 0;  // particles
+  std::int64_t extra_windows = 0;
   std::vector<Sample> samples;
   double wall_before = 0;
   bool resumed = false;
@@ -338,6 +359,7 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
     field("torque_steps", torque_steps);
     field("prefill_asked", prefill_asked);
     field("prefill_placed", prefill_placed);
+    field("extra_windows", extra_windows);
   };
   auto state_json = [&](double wall_total) {
     nlohmann::json j;
@@ -388,6 +410,7 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
     fill.inject(sys, int(g.L_h * 2 * g.hw * g.z_top * kPlacementSolidFraction / v_p), kPlacementAttempts, true);
   }
 
+  t_end += double(extra_windows) * window_model;  // a resumed run that had run on
   StepGuard guard(control, t_end, wall_before);
   guard.set_turning_walls({s.screw, s.shaft, s.shaft_end});  // still while the hopper fills
   guard.set_phase(phase);
@@ -407,7 +430,18 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
   };
   guard.report(sys);
 
-  while (sys.time() < t_end - 0.5 * dt) {
+  const double measured_span = p.steady_windows() * window_model;
+  while (true) {
+    if (sys.time() >= t_end - 0.5 * dt) {
+      if (phase != "turning" || extra_windows >= max_extra) break;
+      const double t_now = sys.time() - t_screw;
+      if (t_now > samples.back().t + 0.5 * dt) take_sample();
+      const double drift = holdup_drift_since(samples, t_now - measured_span);
+      if (!(std::abs(drift) > kMaxHoldupDrift)) break;  // steady, or nothing discharged
+      ++extra_windows;
+      t_end += window_model;
+      guard.set_sim_end(t_end);
+    }
     if (phase == "filling" && sys.time() >= fill_time - 0.5 * dt) {
       for (int w : {s.screw, s.shaft, s.shaft_end}) sys.set_wall_angular_velocity(w, s.omega);
       phase = "turning";
@@ -467,7 +501,8 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
     // short for the detection to see and would enter the first window.
     // (One step early: the run ends within half a step of its planned end, and the
     // windows planned after the start-up must still fit whole.)
-    fo.earliest_start = p.transient_revolutions() / (p.rps() * p.rpm_scale()) - dt;
+    // A run that ran on measures its last windows: the ones before drifted.
+    fo.earliest_start = p.transient_revolutions() / (p.rps() * p.rpm_scale()) + double(extra_windows) * window_model - dt;
     auto fr = analysis::measure_feed_rate(ts, ms, fo);
     if (fr.ok()) {
       x_model = fr->rate_g_per_s;
@@ -529,17 +564,15 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
   // Mass balance: at steady state the hold-up stays put. A discharge rate that looks
   // steady while the hold-up still grows (a long barrel filling from the inlet, its fill
   // front not yet at the outlet) is the rate of a transient, whatever the windows say.
-  double drift = std::nan("");
-  if (hold_t.size() >= 3 && x_model > 0) {
-    auto fit = analysis::fit_line(hold_t, hold);
-    if (fit.ok()) drift = fit->slope * 1e3 / x_model;
-  }
+  // Over the last steady_windows windows, as the run judged it when it decided to stop.
+  const double drift = samples.empty() ? std::nan("") : holdup_drift_since(samples, samples.back().t - measured_span);
   if (std::isfinite(drift) && std::abs(drift) > kMaxHoldupDrift) {
     notes.push_back("NOT AT STEADY STATE: over the feed windows the hold-up " +
                     std::string(drift > 0 ? "grew" : "fell") + " at " + fmt(std::abs(drift) * 100) +
-                    " % of the feed rate (mass balance: at steady state it stays put); alpha is that of a "
-                    "transient; run longer (transient_revolutions) or pre-fill closer to the steady fill "
-                    "(prefill_fraction)");
+                    " % of the feed rate (mass balance: at steady state it stays put) after " +
+                    std::to_string(extra_windows) + " extra feed windows (max_extra_windows " + fmt(p.max_extra_windows()) +
+                    "); alpha is that of a transient; allow more (max_extra_windows, transient_revolutions) or "
+                    "pre-fill closer to the steady fill (prefill_fraction)");
   }
 
   add_scalar(r, "feed_rate_g_s", feed, "g/s");
@@ -549,6 +582,7 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
   add_scalar(r, "holdup_g", mean_or_nan(hold) * 1e3, "g");
   add_scalar(r, "holdup_total_g", mean_or_nan(hold_tot) * 1e3, "g");
   add_scalar(r, "holdup_drift_fraction", drift, "1");
+  add_scalar(r, "extra_windows", double(extra_windows), "1");
   add_scalar(r, "prefill_placed_fraction", prefill_asked > 0 ? prefill_placed / prefill_asked : 1.0, "1");  // 0 of 0: all
   add_scalar(r, "fill_per_pitch_g", fill_mean * 1e3, "g");
   add_scalar(r, "fill_solid_fraction", fill_solid, "1");

@@ -40,6 +40,9 @@ class Injector {
   int inject_lattice(System& sys, int count, bool check_walls);
   static constexpr double kLatticeGap = 0.02;
 
+  // A region that moves (the repose tester's pour point rising with the heap).
+  void set_region(const InjectionRegion& region) { region_ = region; }
+
   const std::array<std::uint64_t, 4>& rng_state() const { return rng_.state(); }
   void set_rng_state(const std::array<std::uint64_t, 4>& s) { rng_.set_state(s); }
 

@@ -44,6 +44,8 @@ class StepGuard {
   StepGuard(const RunControl& control, double sim_time_end, double wall_before);
 
   void set_phase(std::string phase) { phase_ = std::move(phase); }
+  // A job that runs on past its planned end (a feeder not yet steady) moves the end.
+  void set_sim_end(double sim_time_end) { sim_end_ = sim_time_end; }
   // Walls that turn at some point of the job (snapshots draw them at every step's angle).
   void set_turning_walls(std::vector<int> walls) { snapshots_.set_turning_walls(std::move(walls)); }
   // Called after every step. `save` writes the job checkpoint. Returns kCancelled (after

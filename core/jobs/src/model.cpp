@@ -40,6 +40,7 @@ Result<Model> make_model(const v1::Params& p) {
     ip->normal.restitution = p.restitution();
     ip->normal.law = p.limit_force() ? contact::DashpotLaw::kClamped : contact::DashpotLaw::kUnclamped;
     ip->tangential.stiffness_ratio = p.tangential_stiffness_ratio();
+    ip->tangential.damping_ratio = p.tangential_damping_ratio();
     if (p.rolling_friction() > 0) {
       ip->rolling.model = p.rolling_model() == "cdt" ? contact::RollingModel::kCdt : contact::RollingModel::kEpsd;
       ip->rolling.friction = p.rolling_friction();

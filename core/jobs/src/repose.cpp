@@ -9,7 +9,9 @@
 //
 // Phases: "pouring" until the heap overflows (over a check interval, at least
 // overflow_fraction of the mass poured has fallen off the table, twice running, once the
-// table holds at least a thin heap), or max_particles were poured, or sim_time passed;
+// table holds at least a thin heap), or the heap reaches the funnel outlet, or
+// max_particles were poured, or sim_time passed (only the first is the tester's heap: the
+// others say NOT A MEASUREMENT in the notes);
 // "settling" until 99 % of the particles have a kinetic energy below settle_kinetic_energy
 // x m g d (or settle_time_max passed); when settling begins, the particles still in the
 // funnel are taken away (the feed stops). Then the angle (analysis::measure_repose_angle) and
@@ -21,6 +23,7 @@
 #include <sstream>
 
 #include "dem/analysis/analysis.hpp"
+#include "dem/random.hpp"
 #include "injector.hpp"
 #include "jobs_internal.hpp"
 #include "model.hpp"
@@ -49,6 +52,18 @@ constexpr double kAtRestQuantile = 0.95;
 // off a thin first layer would look like an overflow.
 constexpr double kMinHeapAngleDeg = 8.0;
 constexpr double kPouredSolidFraction = 0.6;
+// The heap has reached the funnel when at least this many particles just below the outlet
+// (centres 0.5 to 2 diameters below it, inside its radius: lower than a particle hanging
+// on the rim) are slower than kAtOutletSpeed sqrt(g d): the stream falls through there at
+// about sqrt(2 g d) or faster, a heap stands still.
+constexpr int kAtOutletParticles = 3;
+constexpr double kAtOutletSpeed = 0.1;
+// The rising pour point: a cylinder of this radius and depth, in particle diameters.
+constexpr double kRisingPourRadius = 3.0;
+constexpr double kRisingPourDepth = 4.0;
+// The words that mark a result the tester would not have measured (clients that collect
+// results as data, such as an emulator, leave such runs out).
+constexpr const char* kNotAMeasurement = "NOT A MEASUREMENT: ";
 
 std::string fmt(double v) {
   std::ostringstream s;
@@ -56,37 +71,56 @@ std::string fmt(double v) {
   return s.str();
 }
 
-// The table top: square dimples (inverted pyramids) of period `period` and depth `depth`,
-// ridges at z = 0, only whole cells inside the radius. Spheres without rolling resistance
-// roll off a smooth flat table for ever; on the tester's table the first layer is held by
-// the surface's roughness, and this is the simplest surface that holds a sphere (a sphere
-// in a dimple must lift its centre to roll out).
-std::vector<geom::Triangle> rough_table(double radius, double period, double depth) {
+// The table top: a random rough surface, vertex heights uniform in [-depth, 0] on a grid
+// of spacing d/2 with each vertex moved at random by up to 0.3 of the spacing in x and y,
+// two triangles a cell (the diagonal drawn at random), only whole cells inside the radius.
+// Spheres without rolling resistance roll off a smooth flat table for ever; on the
+// tester's table the first layer is held by its roughness. A regular surface is a template:
+// on square dimples of period d gently poured spheres of one size stacked in crystal
+// layers (heap porosity 0.25-0.31, against 0.44-0.48 for the same heaps poured hard). The
+// table is the same for every run (kTableSeed), as a lab's tester is.
+constexpr std::uint64_t kTableSeed = 20261221;
+std::vector<geom::Triangle> rough_table(double radius, double d, double depth) {
+  const double h = 0.5 * d;
+  const int n = int(std::floor(radius / h));
+  const int side = 2 * n + 1;
+  Random rng(kTableSeed);
+  std::vector<Vec3> v(std::size_t(side) * side);
+  for (int i = -n; i <= n; ++i)
+    for (int j = -n; j <= n; ++j) {
+      const double dx = rng.uniform(-0.3, 0.3) * h, dy = rng.uniform(-0.3, 0.3) * h;
+      v[std::size_t(i + n) * side + (j + n)] = Vec3(i * h + dx, j * h + dy, -depth * rng.uniform());
+    }
+  auto at = [&](int i, int j) { return v[std::size_t(i + n) * side + (j + n)]; };
   std::vector<geom::Triangle> t;
-  const int n = int(std::floor(radius / period));
   for (int i = -n; i < n; ++i)
     for (int j = -n; j < n; ++j) {
-      const double x0 = i * period, x1 = (i + 1) * period, y0 = j * period, y1 = (j + 1) * period;
-      const double far_x = std::max(std::abs(x0), std::abs(x1)), far_y = std::max(std::abs(y0), std::abs(y1));
+      const bool flip = rng.uniform() < 0.5;  // drawn for every cell, so the table is one
+      const double far_x = std::max(std::abs(i), std::abs(i + 1)) * h + 0.3 * h;
+      const double far_y = std::max(std::abs(j), std::abs(j + 1)) * h + 0.3 * h;
       if (far_x * far_x + far_y * far_y > radius * radius) continue;
-      const Vec3 a(x0, y0, 0), b(x1, y0, 0), c(x1, y1, 0), e(x0, y1, 0);
-      const Vec3 m(0.5 * (x0 + x1), 0.5 * (y0 + y1), -depth);
-      t.push_back({a, b, m});
-      t.push_back({b, c, m});
-      t.push_back({c, e, m});
-      t.push_back({e, a, m});
+      const Vec3 a = at(i, j), b = at(i + 1, j), c = at(i + 1, j + 1), e = at(i, j + 1);
+      if (flip) {
+        t.push_back({a, b, e});
+        t.push_back({b, c, e});
+      } else {
+        t.push_back({a, b, c});
+        t.push_back({a, c, e});
+      }
     }
   return t;
 }
 
 struct Setup {
   std::unique_ptr<System> sys;
+  bool rising_pour = false;  // a pour point that follows the heap's top, no funnel
   int outlet = -1;
   double table_r = 0, funnel_z0 = 0, funnel_z1 = 0, funnel_r0 = 0, funnel_r1 = 0;
 };
 
 Result<Setup> build(const v1::Params& p, const Model& model, int threads) {
   Setup s;
+  s.rising_pour = p.pour_drop_diameters() > 0;
   s.table_r = 0.5 * p.table_diameter();
   s.funnel_r0 = 0.5 * p.funnel_outlet_diameter();
   s.funnel_r1 = 0.5 * p.funnel_top_diameter();
@@ -110,9 +144,11 @@ Result<Setup> build(const v1::Params& p, const Model& model, int threads) {
     if (!table.ok()) return table.error();
     if (auto w = s.sys->add_wall(Wall{"table", *table, {}}); !w.ok()) return w.error();
   }
-  auto funnel = geom::Cone::make(Vec3::Zero(), Vec3::UnitZ(), s.funnel_z0, s.funnel_r0, s.funnel_z1, s.funnel_r1);
-  if (!funnel.ok()) return funnel.error();
-  if (auto w = s.sys->add_wall(Wall{"funnel", *funnel, {}}); !w.ok()) return w.error();
+  if (!s.rising_pour) {
+    auto funnel = geom::Cone::make(Vec3::Zero(), Vec3::UnitZ(), s.funnel_z0, s.funnel_r0, s.funnel_z1, s.funnel_r1);
+    if (!funnel.ok()) return funnel.error();
+    if (auto w = s.sys->add_wall(Wall{"funnel", *funnel, {}}); !w.ok()) return w.error();
+  }
   auto out = s.sys->add_deletion_region({"fallen", cfg.domain_lo, Vec3(cfg.domain_hi.x(), cfg.domain_hi.y(), -2 * d)});
   if (!out.ok()) return out.error();
   s.outlet = *out;
@@ -140,13 +176,25 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
   const double pour_end_max = p.sim_time();
   const double t_end_bound = pour_end_max + p.settle_time_max();
 
-  InjectionRegion pour_region;
-  pour_region.kind = InjectionRegion::Kind::kCylinderZ;
-  pour_region.center = Vec3::Zero();
-  pour_region.radius = std::max(s.funnel_r1 - d, 0.6 * s.funnel_r1);
-  pour_region.lo = Vec3(0, 0, s.funnel_z1 + d);
-  pour_region.hi = Vec3(0, 0, s.funnel_z1 + 4 * d);
-  Injector pourer(pour_region, model->size, Vec3(0, 0, -0.2), spec.seed() * 5 + 1);
+  // The fixed funnel is fed from just above its top; a rising pour point is a narrow
+  // cylinder drop diameters above the heap's top (moved before every batch).
+  const double drop = p.pour_drop_diameters() * d;
+  auto pour_region_at = [&](double heap_top) {
+    InjectionRegion r;
+    r.kind = InjectionRegion::Kind::kCylinderZ;
+    r.center = Vec3::Zero();
+    if (s.rising_pour) {
+      r.radius = kRisingPourRadius * d;
+      r.lo = Vec3(0, 0, heap_top + drop);
+      r.hi = Vec3(0, 0, heap_top + drop + kRisingPourDepth * d);
+    } else {
+      r.radius = std::max(s.funnel_r1 - d, 0.6 * s.funnel_r1);
+      r.lo = Vec3(0, 0, s.funnel_z1 + d);
+      r.hi = Vec3(0, 0, s.funnel_z1 + 4 * d);
+    }
+    return r;
+  };
+  Injector pourer(pour_region_at(0), model->size, Vec3(0, 0, -0.2), spec.seed() * 5 + 1);
   const double min_heap_particles =
       2.0 * std::pow(s.table_r / d, 3) * std::tan(kMinHeapAngleDeg * kPi / 180.0) * kPouredSolidFraction;
 
@@ -158,7 +206,9 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
   int overflow_run = 0;
   double pour_end = -1, settle_end = -1, ke_rel = -1;
   std::int64_t funnel_removed = 0;
+  double heap_top = 0;  // rising pour: the highest still particle near the axis, top of sphere
   std::string stop_reason;
+  static constexpr const char* kOverflowed = "the heap overflowed the table";
   std::vector<double> pour_series;  // time, poured particles, fallen g, ke_rel
   double wall_before = 0;
   bool resumed = false;
@@ -179,6 +229,7 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
     field("ke_rel", ke_rel);
     field("funnel_removed", funnel_removed);
     field("stop_reason", stop_reason);
+    field("heap_top", heap_top);
     field("pour_series", pour_series);
   };
   auto state_json = [&](double wall_total) {
@@ -225,11 +276,42 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
     std::nth_element(energies.begin(), k, energies.end());
     return *k / energy_unit;
   };
+  // Particles standing still just below the funnel outlet: the heap has reached it.
+  auto heap_at_outlet = [&]() {
+    const Particles& pa = sys.particles();
+    const double slow2 = kAtOutletSpeed * kAtOutletSpeed * kGravity * d;
+    int n = 0;
+    for (std::size_t i = 0; i < pa.size(); ++i) {
+      if (pa.inv_mass[i] == 0) continue;
+      const Vec3& x = pa.x[i];
+      if (x.z() > s.funnel_z0 - 0.5 * d || x.z() < s.funnel_z0 - 2 * d || std::hypot(x.x(), x.y()) > s.funnel_r0) continue;
+      if (pa.v[i].squaredNorm() < slow2 && ++n >= kAtOutletParticles) return true;
+    }
+    return false;
+  };
+  // Rising pour: the heap's top under the pour point, from the particles there that move
+  // slower than a quarter of the speed the drop gives (the falling ones are faster).
+  auto find_heap_top = [&]() {
+    const Particles& pa = sys.particles();
+    const double slow = 0.25 * std::sqrt(2 * kGravity * drop);
+    const double reach = (kRisingPourRadius + 1) * d;
+    double top = heap_top;
+    for (std::size_t i = 0; i < pa.size(); ++i) {
+      if (pa.inv_mass[i] == 0 || pa.v[i].squaredNorm() >= slow * slow) continue;
+      const Vec3& x = pa.x[i];
+      if (std::hypot(x.x(), x.y()) < reach) top = std::max(top, x.z() + pa.radius[i]);
+    }
+    return top;
+  };
   guard.report(sys);
 
   while (phase != "done") {
     if (phase == "pouring") {
       if (sys.time() >= next_pour - 0.5 * dt) {
+        if (s.rising_pour) {
+          heap_top = find_heap_top();
+          pourer.set_region(pour_region_at(heap_top));
+        }
         pour_credit += p.pour_rate() * kPourInterval;
         const int want = int(std::min<double>(std::floor(pour_credit), double(p.max_particles() - poured)));
         const std::size_t before = sys.particles().size();
@@ -249,9 +331,12 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
         fallen_at_check = fallen;
         next_check += kCheckInterval;
         pour_series.insert(pour_series.end(), {sys.time(), double(poured), fallen * 1e3, kinetic_rel()});
-        if (overflow_run >= kOverflowChecksInARow) stop_reason = "the heap overflowed the table";
-        else if (poured >= p.max_particles()) stop_reason = "max_particles poured";
-        else if (sys.time() >= pour_end_max - 0.5 * dt) stop_reason = "sim_time reached before the heap overflowed";
+        if (overflow_run >= kOverflowChecksInARow) stop_reason = kOverflowed;
+        else if (!s.rising_pour && heap_at_outlet()) stop_reason = "the heap reached the funnel outlet";
+        else if (s.rising_pour && heap_top + drop + kRisingPourDepth * d > s.funnel_z0)
+          stop_reason = "the heap reached funnel_height, the highest the pour point goes";
+        else if (poured >= p.max_particles()) stop_reason = "max_particles were poured";
+        else if (sys.time() >= pour_end_max - 0.5 * dt) stop_reason = "sim_time was reached";
         if (!stop_reason.empty()) {
           phase = "settling";
           guard.set_phase(phase);
@@ -260,7 +345,8 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
           // a tester's feed stops when its sieve stops. Left in, a funnel poured faster
           // than its outlet discharges keeps feeding the heap for a second or more,
           // and the heap cannot settle.
-          const Vec3 lo(sys.config().domain_lo.x(), sys.config().domain_lo.y(), s.funnel_z0);
+          const double feed_bottom = s.rising_pour ? heap_top + drop : s.funnel_z0;
+          const Vec3 lo(sys.config().domain_lo.x(), sys.config().domain_lo.y(), feed_bottom);
           funnel_removed = std::int64_t(sys.remove_in_box(lo, sys.config().domain_hi).first);
         }
       }
@@ -341,6 +427,8 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
   add_scalar(r, "poured_particles", double(poured), "1");
   add_scalar(r, "fallen_mass_g", fallen_kg(s) * 1e3, "g");
   add_scalar(r, "pour_time_s", pour_end, "s");
+  // What the pour point passed: less than pour_rate when it is full (it skips, never bursts).
+  add_scalar(r, "pour_rate_achieved", pour_end > 0 ? double(poured) / pour_end : 0.0, "particles/s");
   add_scalar(r, "settle_time_s", settle_end - pour_end, "s");
   add_scalar(r, "funnel_removed_particles", double(funnel_removed), "1");
   const double at_rest_rel = kinetic_quantile_rel(kAtRestQuantile);
@@ -361,13 +449,22 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
   add_series(r, "repose_sectors", {"sector", "angle_deg", "slope", "intercept_m", "r_squared", "surface_particles"}, v);
   add_series(r, "pour", {"time_s", "poured_particles", "fallen_g", "kinetic_energy_rel"}, pour_series);
   notes.push_back("table " + fmt(p.table_diameter() * 1e3) + " mm" +
-                  (p.table_roughness() > 0 ? ", dimpled (period d, depth " + fmt(p.table_roughness()) + " d)" : ", smooth") +
-                  "; funnel outlet " +
-                  fmt(p.funnel_outlet_diameter() * 1e3) + " mm at " + fmt(p.funnel_height() * 1e3) +
-                  " mm above the table, top " + fmt(p.funnel_top_diameter() * 1e3) + " mm, walls 30 deg from vertical");
-  notes.push_back(std::to_string(funnel_removed) + " particles still in the funnel when the pour stopped were taken away");
+                  (p.table_roughness() > 0 ? ", rough (random, depth " + fmt(p.table_roughness()) + " d)" : ", smooth") +
+                  (s.rising_pour ? "; poured from a point kept " + fmt(p.pour_drop_diameters()) +
+                                       " particle diameters above the heap's top (a funnel raised as the heap grows), no higher than " +
+                                       fmt(p.funnel_height() * 1e3) + " mm; the heap's top under it ended at " + fmt(heap_top * 1e3) + " mm"
+                                 : "; funnel outlet " + fmt(p.funnel_outlet_diameter() * 1e3) + " mm at " +
+                                       fmt(p.funnel_height() * 1e3) + " mm above the table, top " +
+                                       fmt(p.funnel_top_diameter() * 1e3) + " mm, walls 30 deg from vertical"));
+  notes.push_back(std::to_string(funnel_removed) + " particles still in the " + (s.rising_pour ? "pour point" : "funnel") +
+                  " when the pour stopped were taken away");
   notes.push_back("pour stopped at t = " + fmt(pour_end) + " s: " + stop_reason + "; settled to kinetic energy " +
                   fmt(ke_rel) + " m g d or less on 99 % of the particles at t = " + fmt(settle_end) + " s");
+  if (stop_reason != kOverflowed)
+    notes.push_back(std::string(kNotAMeasurement) + "the pour stopped because " + stop_reason +
+                    ", not because the heap overflowed: the tester's angle is that of a heap covering its whole table (" +
+                    (stop_reason.find("funnel") != std::string::npos ? "raise funnel_height" : "widen funnel_outlet_diameter, pour longer (sim_time) or allow more particles (max_particles)") +
+                    ")");
   if (!at_rest) {
     notes.push_back("the heap did not reach the settling threshold within settle_time_max");
   } else if (!(ke_rel < p.settle_kinetic_energy())) {

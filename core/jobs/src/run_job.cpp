@@ -21,11 +21,9 @@ Result<CostEstimate> estimate_cost(const v1::JobSpec& resolved) {
   auto model = detail::make_model(p);
   if (!model.ok()) return model.error();
   CostEstimate c;
-  double sim_time = 0;
+  const double sim_time = longest_sim_time(resolved);
   if (resolved.kind() == v1::REPOSE) {
-    // Pouring ends by sim_time at the latest, settling by settle_time_max after it.
     c.particles = double(p.max_particles());
-    sim_time = p.sim_time() + p.settle_time_max();
   } else {
     // The barrel annulus (hopper to outlet) and the hopper, at random close packing.
     const double d = p.particle_diameter();
@@ -33,7 +31,6 @@ Result<CostEstimate> estimate_cost(const v1::JobSpec& resolved) {
     const double volume = annulus * (p.hopper_length() + p.feeder_length()) +
                           p.hopper_length() * p.hopper_width() * (p.hopper_height() + p.barrel_diameter());
     c.particles = kRandomClosePacking * volume / (kPi / 6.0 * d * d * d);
-    sim_time = p.fill_time() + p.sim_time();
   }
   const double dt = model->config.dt;
   c.steps = dt > 0 ? std::ceil(sim_time / dt) : std::numeric_limits<double>::infinity();

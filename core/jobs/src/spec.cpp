@@ -32,6 +32,7 @@ constexpr Default kCommon[] = {
     {"density", "1521"},
     {"spring_constant", "7000"},
     {"tangential_stiffness_ratio", "0.2857142857142857"},  // 2/7
+    {"tangential_damping_ratio", "0.2857142857142857"},  // 2/7: the normal damping ratio (core/include/dem/contact/params.hpp)
     {"restitution", "0.1"},
     {"friction_pp", "0.36"},
     {"friction_pw", "0.7"},
@@ -80,6 +81,7 @@ constexpr Default kRepose[] = {
     {"settle_kinetic_energy", "1e-4"},
     {"overflow_fraction", "0.5"},
     {"table_roughness", "0.25"},
+    {"pour_drop_diameters", "0"},
     {"skin", "0.15"},
 };
 
@@ -96,20 +98,32 @@ const std::vector<PresetValues>& presets() {
       {"paper",
        {{"particle_diameter", "0.0014982"}},  // 33 x 45.4 um
        {{"feeder_length", "0.215"}, {"fill_time", "0.08"}, {"prefill_fraction", "0.6"},
-        {"transient_revolutions", "12"}, {"steady_windows", "4"}},
+        {"transient_revolutions", "12"}, {"steady_windows", "4"}, {"max_extra_windows", "4"}},
        {{"feeder_length", "1.155"}, {"fill_time", "0.08"}, {"prefill_fraction", "0.6"},
-        {"transient_revolutions", "8"}, {"steady_windows", "4"}},
-       {{"table_diameter", "0.08"}, {"funnel_outlet_diameter", "0.01"}, {"funnel_top_diameter", "0.03"},
-        {"funnel_height", "0.08"}, {"pour_rate", "10000"}, {"max_particles", "60000"}, {"sim_time", "6"},
-        {"settle_time_max", "1.5"}}},
+        {"transient_revolutions", "8"}, {"steady_windows", "4"}, {"max_extra_windows", "4"}},
+       // Poured from a point 3 d above the heap's top (docs/jobs.md, "repose"), no higher
+       // than 120 mm: room for a 70 degree heap. The funnel (pour_drop_diameters = 0) has a
+       // 10 d outlet: narrower, cohesive model particles arch in it.
+       {{"table_diameter", "0.08"}, {"funnel_outlet_diameter", "0.015"}, {"funnel_top_diameter", "0.03"},
+        {"funnel_height", "0.12"}, {"pour_rate", "10000"}, {"max_particles", "60000"}, {"sim_time", "25"},
+        {"settle_time_max", "1.5"}, {"pour_drop_diameters", "3"}}},
       {"quick",
        {{"particle_diameter", "0.003"}},
        {{"feeder_length", "0.215"}, {"fill_time", "0.08"}, {"prefill_fraction", "0.6"},
-        {"transient_revolutions", "9"}, {"steady_windows", "3"}},
+        {"transient_revolutions", "9"}, {"steady_windows", "3"}, {"max_extra_windows", "8"}},
        {{"feeder_length", "1.155"}, {"fill_time", "0.04"}, {"prefill_fraction", "0.6"},
-        {"transient_revolutions", "2"}, {"steady_windows", "3"}},
-       {{"table_diameter", "0.09"}, {"funnel_outlet_diameter", "0.018"}, {"funnel_top_diameter", "0.054"},
-        {"funnel_height", "0.09"}, {"pour_rate", "4000"}, {"max_particles", "8000"}, {"sim_time", "2"},
+        {"transient_revolutions", "2"}, {"steady_windows", "3"}, {"max_extra_windows", "4"}},
+       // Poured from a point 3 d above the heap's top, no higher than 140 mm (room for a
+       // 70 degree heap; one at Bo 21, mu_r 0.22 reached a 90 mm funnel at 62 deg). The
+       // fixed funnel of before (18 mm = 6 d outlet, 90 mm up) discharged about 1 600
+       // particles/s by Beverloo's law, below the pour rate, and arched at Bond numbers
+       // 15-21: no heap of the emulator's first design overflowed its table in 2 s; a wide
+       // one drops the stream 47 d onto the heap, which flattens cohesive heaps.
+       {{"table_diameter", "0.09"}, {"funnel_outlet_diameter", "0.03"}, {"funnel_top_diameter", "0.054"},
+        // The pour point passes about 1 700 particles/s (pour_rate_achieved): a heap at Bo 21
+        // overflowed the table after 3.95 s.
+        {"funnel_height", "0.14"}, {"pour_rate", "4000"}, {"max_particles", "12000"}, {"sim_time", "6"},
+        {"pour_drop_diameters", "3"},
         // A heap of spheres without rolling resistance creeps for long after the pour:
         // 0.5 s left all three quick seeds above a threshold on the mean kinetic energy
         // (2e-4 to 1.5e-3 m g d), 1.5 s settled one and brought the others to 1.3e-4 and
@@ -118,12 +132,12 @@ const std::vector<PresetValues>& presets() {
       {"test",
        {{"particle_diameter", "0.006"}, {"dt_fraction", "0.12"}},
        {{"feeder_length", "0.215"}, {"fill_time", "0.04"}, {"prefill_fraction", "0.6"},
-        {"transient_revolutions", "2"}, {"steady_windows", "2"}, {"feed_window", "2"}},
+        {"transient_revolutions", "2"}, {"steady_windows", "2"}, {"feed_window", "2"}, {"max_extra_windows", "0"}},
        {{"feeder_length", "1.155"}, {"fill_time", "0.04"}, {"prefill_fraction", "0.6"},
-        {"transient_revolutions", "2"}, {"steady_windows", "2"}, {"feed_window", "2"}},
+        {"transient_revolutions", "2"}, {"steady_windows", "2"}, {"feed_window", "2"}, {"max_extra_windows", "0"}},
        {{"table_diameter", "0.12"}, {"funnel_outlet_diameter", "0.03"}, {"funnel_top_diameter", "0.06"},
         {"funnel_height", "0.12"}, {"pour_rate", "2000"}, {"max_particles", "1500"}, {"sim_time", "1"},
-        {"settle_time_max", "0.3"}}},
+        {"settle_time_max", "0.3"}, {"pour_drop_diameters", "3"}}},
   };
   return kPresets;
 }
@@ -229,6 +243,7 @@ Result<v1::JobSpec> resolve_spec(const v1::JobSpec& spec) {
   DEM_CHECK(c.range("density", 0, 1e5, true, "kg/m^3"));
   DEM_CHECK(c.range("spring_constant", 0, 1e9, true, "N/m"));
   DEM_CHECK(c.range("tangential_stiffness_ratio", 0, 10, true, ""));
+  DEM_CHECK(c.range("tangential_damping_ratio", 0, 10, false, ""));
   DEM_CHECK(c.range("restitution", 0, 1, true, ""));
   DEM_CHECK(c.range("friction_pp", 0, 10, false, ""));
   DEM_CHECK(c.range("friction_pw", 0, 10, false, ""));
@@ -277,6 +292,9 @@ Result<v1::JobSpec> resolve_spec(const v1::JobSpec& spec) {
     DEM_CHECK(c.range("prefill_fraction", 0, 0.9, false, ""));
     DEM_CHECK(c.range("transient_revolutions", 0, 1e4, false, "rev"));
     DEM_CHECK(c.range("steady_windows", 1, 1e3, false, "windows"));
+    DEM_CHECK(c.range("max_extra_windows", 0, 1e3, false, "windows"));
+    if (p.max_extra_windows() != std::floor(p.max_extra_windows()))
+      return invalid_argument("params.max_extra_windows", "is " + num(p.max_extra_windows()) + "; it must be a whole number");
     if (!is_set(p, "sim_time")) {
       // Long enough for the start-up and then the asked-for number of feed windows.
       const double model_rps = p.rps() * p.rpm_scale();
@@ -296,6 +314,7 @@ Result<v1::JobSpec> resolve_spec(const v1::JobSpec& spec) {
     DEM_CHECK(c.range("settle_time_max", 0, 100, true, "s"));
     DEM_CHECK(c.range("overflow_fraction", 0, 1, true, ""));
     DEM_CHECK(c.range("table_roughness", 0, 0.5, false, "particle diameters"));
+    DEM_CHECK(c.range("pour_drop_diameters", 0, 100, false, "particle diameters (0 = the fixed funnel)"));
   }
   DEM_CHECK(c.range("sim_time", 0, 1e4, true, "s"));
 
@@ -304,7 +323,7 @@ Result<v1::JobSpec> resolve_spec(const v1::JobSpec& spec) {
   if (!(every >= 0) || !std::isfinite(every))
     return invalid_argument("snapshots.every_s", "must be a finite number of seconds >= 0 (0 = no snapshots)");
   if (every > 0) {
-    const double total = feeder ? p.fill_time() + p.sim_time() : p.sim_time() + p.settle_time_max();
+    const double total = longest_sim_time(out);
     if (total / every > kMaxSnapshots) {
       std::ostringstream m;
       m << "is " << every << " s: " << std::ceil(total / every) << " snapshots over the job's " << total
@@ -313,6 +332,12 @@ Result<v1::JobSpec> resolve_spec(const v1::JobSpec& spec) {
     }
   }
   return out;
+}
+
+double longest_sim_time(const v1::JobSpec& resolved) {
+  const v1::Params& p = resolved.params();
+  if (resolved.kind() == v1::REPOSE) return p.sim_time() + p.settle_time_max();
+  return p.fill_time() + p.sim_time() + p.max_extra_windows() * p.feed_window() / p.rpm_scale();
 }
 
 std::string canonical_spec_json(const v1::JobSpec& resolved) {

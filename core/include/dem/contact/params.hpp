@@ -24,7 +24,10 @@ struct NormalParams {
 // Cundall–Strack tangential spring with history and Coulomb cap.
 struct TangentialParams {
   double stiffness_ratio = 2.0 / 7.0;  // k_t / k_n
-  double damping_ratio = 1.0;          // γ_t / γ_n (LIGGGHTS' default tangential damping)
+  // γ_t / γ_n: 2/7 gives a sphere's sticking tangential oscillation the normal one's damping
+  // ratio; γ_t = γ_n (LIGGGHTS' default) rings in a sticking bed at 0.06 of the collision time
+  // (tests/core/test_system.cpp, Stability).
+  double damping_ratio = 2.0 / 7.0;
   double friction = 0.36;              // μ
 };
 

@@ -44,6 +44,10 @@ struct RunControl {
 // "params.rps", and the allowed range) and fills in the defaults.
 Result<v1::JobSpec> resolve_spec(const v1::JobSpec& spec);
 
+// Simulated seconds of the longest run a resolved spec allows: a feeder's fill, its
+// sim_time and every extra window it may add; the repose tester's longest pour and settling.
+double longest_sim_time(const v1::JobSpec& resolved);
+
 // What a resolved job will cost at most, known before it runs, so that a server can bound
 // a request's compute (a tiny dt_fraction or a huge sim_time) before it holds a worker.
 struct CostEstimate {
