@@ -64,6 +64,18 @@ const v1::JobResult& short_feeder_result() {
   return r;
 }
 
+// A run that writes its checkpoint only when `cancel` is raised (the server's SIGTERM),
+// reporting progress at every step.
+jobs::RunControl cancellable(const std::string& checkpoint, std::atomic<bool>& cancel) {
+  jobs::RunControl c;
+  c.threads = 1;
+  c.cancel = &cancel;
+  c.checkpoint_path = checkpoint;
+  c.checkpoint_interval_s = 1e9;
+  c.progress_interval_s = 0;
+  return c;
+}
+
 }  // namespace
 
 TEST(ReposeJob, TestPresetGivesAFiniteAngleAndPackingInsidePhysicalBounds) {
@@ -146,12 +158,7 @@ TEST(ShortFeederJob, CancelWritesACheckpointAndTheResumedRunMatchesBitForBit) {
   const std::string ckpt = testing::TempDir() + "short_feeder_resume.ckpt";
   std::filesystem::remove(ckpt);
   std::atomic<bool> cancel{false};
-  jobs::RunControl c;
-  c.threads = 1;
-  c.cancel = &cancel;
-  c.checkpoint_path = ckpt;
-  c.checkpoint_interval_s = 1e9;  // only the checkpoint written on cancel
-  c.progress_interval_s = 0;
+  jobs::RunControl c = cancellable(ckpt, cancel);
   double cancelled_at = 0;
   c.on_progress = [&](const jobs::Progress& p) {
     if (p.phase == "turning" && p.fraction > 0.5 && !cancel) {
@@ -297,12 +304,7 @@ TEST(ShortFeederJob, ADriftingHoldUpRunsOnWindowByWindowAndResumesBitForBit) {
   const std::string ckpt = testing::TempDir() + "short_feeder_run_on.ckpt";
   std::filesystem::remove(ckpt);
   std::atomic<bool> cancel{false};
-  jobs::RunControl c;
-  c.threads = 1;
-  c.cancel = &cancel;
-  c.checkpoint_path = ckpt;
-  c.checkpoint_interval_s = 1e9;
-  c.progress_interval_s = 0;
+  jobs::RunControl c = cancellable(ckpt, cancel);
   c.on_progress = [&](const jobs::Progress& p) {
     if (p.sim_time > planned_end + 0.5 * window) cancel = true;
   };
