@@ -30,9 +30,9 @@ target_include_directories(dem_server PUBLIC
   ${CMAKE_SOURCE_DIR}/core/jobs/include)
 target_link_libraries(dem_server
   PUBLIC dem_service_common dem_proto gRPC::grpc++ Eigen3::Eigen CLI11::CLI11
-  # dem_loop: the measurement format's parser and checks, shared with demctl;
-  # dem_core: the line fits behind FitAlpha (core/analysis).
-  PRIVATE dem_core dem_loop gRPC::grpc++_reflection SQLite::SQLite3 nlohmann_json::nlohmann_json Threads::Threads
+  # dem_lab_files: the measurement CSV's and the emulator file's parsers and checks,
+  # shared with demctl (not the loop's statistics); dem_core: the line fits behind FitAlpha.
+  PRIVATE dem_core dem_lab_files gRPC::grpc++_reflection SQLite::SQLite3 nlohmann_json::nlohmann_json Threads::Threads
           OpenSSL::Crypto)
 
 # The production executor: dem::jobs when the core's jobs library exists, otherwise a

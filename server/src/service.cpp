@@ -14,7 +14,7 @@
 #include "dem/server/params_text.hpp"
 #include "dem/server/sweep.hpp"
 #include "dem/loop/dataset.hpp"
-#include "dem/loop/emulator.hpp"
+#include "dem/loop/emulator_file.hpp"
 #include "dem/text.hpp"
 #include "sha256.hpp"
 

@@ -1,0 +1,267 @@
+#include "dem/loop/emulator_file.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <set>
+#include <tuple>
+
+namespace dem::loop {
+namespace {
+
+constexpr std::uint32_t kPrimes[] = {2, 3, 5, 7, 11, 13, 17, 19, 23, 29};
+constexpr const char* kFormat = "dem-emulator/1";
+
+double from_unit(const EmulatorInput& in, double u) {
+  if (in.log_scale) {
+    const double a = std::log10(in.lo), b = std::log10(in.hi);
+    return std::pow(10.0, a + u * (b - a));
+  }
+  return in.lo + u * (in.hi - in.lo);
+}
+
+const std::vector<Experiment> kExperiments = {Experiment::kRepose, Experiment::kShortFeeder, Experiment::kLongFeeder};
+
+Result<Experiment> parse_experiment(const std::string& s) {
+  for (Experiment e : kExperiments)
+    if (experiment_name(e) == s) return e;
+  return invalid_argument("experiments", "unknown experiment \"" + s + "\" (repose, short_feeder, long_feeder)");
+}
+
+}  // namespace
+
+double emulator_base_value(const std::string& param) {
+  if (param == "friction_pp") return 0.36;
+  if (param == "rps") return 0.8;
+  return 0.0;
+}
+
+Experiment experiment_of(const Measurement& m) {
+  const auto* info = find_observable(m.observable);
+  if (info == nullptr) return Experiment::kNone;
+  if (info->experiment == Experiment::kShortFeeder && m.feeder == "long") return Experiment::kLongFeeder;
+  return info->experiment;
+}
+
+std::vector<EmulatorInput> default_emulator_inputs() {
+  return {
+      {"adhesion_force", true, 1e-8, 2e-6, "N", false,
+       "particle-particle adhesion of the real grains, carried to the model by adhesion_scaling "
+       "(area: Bond numbers about 0.2 to 41 at quick)"},
+      {"rolling_friction", false, 0.0, 0.4, "-", false, "EPSD rolling resistance mu_r (Ai et al. 2011)"},
+      {"wall_adhesion_force", true, 1e-8, 2e-6, "N", false, "particle-wall adhesion, its own value"},
+      {"friction_pp", false, 0.2, 0.8, "-", false, "particle-particle Coulomb friction"},
+      {"size_spread", false, 0.0, 0.2, "-", false, "lognormal size distribution, sigma of ln d"},
+      {"rps", false, 0.4, 0.82, "rev/s", true, "screw speed of the real machine (the lab's range)"},
+  };
+}
+
+Result<std::vector<EmulatorInput>> emulator_inputs(const std::vector<std::string>& params) {
+  const auto all = default_emulator_inputs();
+  std::vector<EmulatorInput> out;
+  std::set<std::string> seen;
+  for (const auto& p : params) {
+    auto it = std::find_if(all.begin(), all.end(), [&](const EmulatorInput& in) { return in.param == p; });
+    if (it == all.end()) {
+      std::string names;
+      for (const auto& in : all) names += (names.empty() ? "" : ", ") + in.param;
+      return invalid_argument("inputs", "unknown emulator input \"" + p + "\" (known: " + names + ")");
+    }
+    if (!seen.insert(p).second) return invalid_argument("inputs", "input \"" + p + "\" given twice");
+    out.push_back(*it);
+  }
+  if (out.empty() || out.front().param != "adhesion_force")
+    return invalid_argument("inputs", "the first input must be adhesion_force (the base model's own parameter)");
+  if (out.size() > std::size(kPrimes)) return invalid_argument("inputs", "at most 10 inputs");
+  return out;
+}
+
+double radical_inverse(std::uint64_t index, std::uint32_t base) {
+  // Digits reversed into an integer numerator over base^k: exact until one division.
+  std::uint64_t num = 0, den = 1;
+  while (index > 0) {
+    num = num * base + index % base;
+    den *= base;
+    index /= base;
+  }
+  return static_cast<double>(num) / static_cast<double>(den);
+}
+
+std::vector<EmulatorInput> EmulatorData::inputs_of(Experiment e) const {
+  std::vector<EmulatorInput> out;
+  for (const auto& in : inputs)
+    if (!(in.feeders_only && e == Experiment::kRepose)) out.push_back(in);
+  return out;
+}
+
+std::vector<EmulatorRun> EmulatorData::design_runs(Experiment e) const {
+  std::vector<EmulatorRun> out;
+  for (int i = 1; i <= points; ++i) {
+    ParamMap params;
+    // The Halton dimension of an input is its place in the full input list, so a repose
+    // point and a feeder point of the same index share every common value.
+    for (size_t k = 0; k < inputs.size(); ++k) {
+      if (inputs[k].feeders_only && e == Experiment::kRepose) continue;
+      params[inputs[k].param] = from_unit(inputs[k], radical_inverse(static_cast<std::uint64_t>(i), kPrimes[k]));
+    }
+    for (auto seed : seeds) {
+      EmulatorRun r;
+      r.experiment = e;
+      r.point = i;
+      r.seed = seed;
+      r.params = params;
+      out.push_back(std::move(r));
+    }
+  }
+  return out;
+}
+
+SimPoint EmulatorData::sim_point(Experiment e, const ParamMap& values) const {
+  SimPoint p;
+  p.experiment = e;
+  p.params = fixed_params;
+  p.options = fixed_options;
+  for (const auto& [k, v] : values) p.params[k] = v;
+  if (values.count("rolling_friction") && !p.options.count("rolling_model")) p.options["rolling_model"] = "epsd";
+  if (values.count("size_spread") && !p.options.count("size_distribution")) p.options["size_distribution"] = "lognormal";
+  return p;
+}
+
+nlohmann::json to_json(const EmulatorData& d) {
+  using nlohmann::json;
+  json inputs = json::array();
+  for (const auto& in : d.inputs)
+    inputs.push_back({{"param", in.param}, {"scale", in.log_scale ? "log10" : "linear"}, {"lo", in.lo}, {"hi", in.hi},
+                      {"unit", in.unit}, {"feeders_only", in.feeders_only}, {"description", in.description}});
+  json experiments = json::array();
+  for (auto e : d.experiments) experiments.push_back(std::string(experiment_name(e)));
+  json runs = json::array();
+  for (const auto& r : d.runs) {
+    json obs = json::object();
+    for (const auto& [k, v] : r.observables) obs[k] = v;
+    json run = {{"experiment", std::string(experiment_name(r.experiment))},
+                {"point", r.point},
+                {"seed", r.seed},
+                {"params", r.params},
+                {"state", r.state},
+                {"observables", obs},
+                {"job_id", r.job_id},
+                {"spec_hash", r.spec_hash},
+                {"physics_version", r.physics_version},
+                {"code_version", r.code_version},
+                {"wall_s", r.wall_s}};
+    if (!r.error.empty()) run["error"] = r.error;
+    runs.push_back(run);
+  }
+  return {{"format", kFormat},
+          {"name", d.name},
+          {"preset", d.preset},
+          {"physics_version", d.physics_version},
+          {"created_utc", d.created_utc},
+          {"command", d.command},
+          {"design", {{"sequence", "halton (bases 2, 3, 5, ... in input order; indices 1..points)"},
+                      {"points", d.points},
+                      {"seeds", d.seeds}}},
+          {"inputs", inputs},
+          {"experiments", experiments},
+          {"fixed_params", d.fixed_params},
+          {"fixed_options", d.fixed_options},
+          {"runs", runs}};
+}
+
+Result<EmulatorData> emulator_from_json(const nlohmann::json& j) {
+  try {
+    if (!j.is_object() || j.value("format", "") != kFormat)
+      return invalid_argument("format", std::string("not an emulator file (expected \"format\": \"") + kFormat + "\")");
+    EmulatorData d;
+    d.name = j.at("name").get<std::string>();
+    d.preset = j.at("preset").get<std::string>();
+    d.physics_version = j.value("physics_version", "");
+    d.created_utc = j.value("created_utc", "");
+    d.command = j.value("command", "");
+    d.points = j.at("design").at("points").get<int>();
+    d.seeds = j.at("design").at("seeds").get<std::vector<std::uint64_t>>();
+    if (d.points < 1 || d.points > 100000) return invalid_argument("design.points", "must be 1..100000");
+    if (d.seeds.empty() || d.seeds.size() > 100) return invalid_argument("design.seeds", "1..100 seeds");
+    for (const auto& in : j.at("inputs")) {
+      EmulatorInput e;
+      e.param = in.at("param").get<std::string>();
+      e.log_scale = in.at("scale").get<std::string>() == "log10";
+      e.lo = in.at("lo").get<double>();
+      e.hi = in.at("hi").get<double>();
+      e.unit = in.value("unit", "");
+      e.feeders_only = in.value("feeders_only", false);
+      e.description = in.value("description", "");
+      if (!(e.hi > e.lo) || (e.log_scale && !(e.lo > 0)))
+        return invalid_argument("inputs." + e.param, "needs lo < hi (and lo > 0 on a log scale)");
+      d.inputs.push_back(e);
+    }
+    if (d.inputs.empty() || d.inputs.size() > std::size(kPrimes)) return invalid_argument("inputs", "1..10 inputs");
+    for (const auto& e : j.at("experiments")) {
+      auto ex = parse_experiment(e.get<std::string>());
+      if (!ex.ok()) return ex.error();
+      d.experiments.push_back(*ex);
+    }
+    d.fixed_params = j.value("fixed_params", ParamMap{});
+    d.fixed_options = j.value("fixed_options", OptionMap{});
+    for (const auto& r : j.at("runs")) {
+      EmulatorRun run;
+      auto ex = parse_experiment(r.at("experiment").get<std::string>());
+      if (!ex.ok()) return ex.error();
+      run.experiment = *ex;
+      run.point = r.at("point").get<int>();
+      run.seed = r.at("seed").get<std::uint64_t>();
+      run.params = r.at("params").get<ParamMap>();
+      run.state = r.at("state").get<std::string>();
+      for (const auto& [k, v] : r.at("observables").items())
+        if (v.is_number()) run.observables[k] = v.get<double>();
+      run.error = r.value("error", "");
+      run.job_id = r.value("job_id", std::int64_t{0});
+      run.spec_hash = r.value("spec_hash", "");
+      run.physics_version = r.value("physics_version", "");
+      run.code_version = r.value("code_version", "");
+      run.wall_s = r.value("wall_s", 0.0);
+      d.runs.push_back(std::move(run));
+    }
+    return d;
+  } catch (const nlohmann::json::exception& e) {
+    return invalid_argument("emulator", std::string("malformed emulator file: ") + e.what());
+  }
+}
+
+Status check_emulator(const EmulatorData& d) {
+  constexpr int kMaxPoints = 4096;
+  if (d.points < 1 || d.points > kMaxPoints) return invalid_argument("design.points", "must be 1..4096");
+  std::set<std::string> versions;
+  std::set<std::tuple<int, int, std::uint64_t>> seen;
+  for (size_t i = 0; i < d.runs.size(); ++i) {
+    const auto& r = d.runs[i];
+    const std::string field = "runs[" + std::to_string(i) + "]";
+    if (std::find(d.experiments.begin(), d.experiments.end(), r.experiment) == d.experiments.end())
+      return invalid_argument(field + ".experiment", "not one of the emulator's experiments");
+    if (r.point < 1 || r.point > d.points)
+      return invalid_argument(field + ".point", "must be 1.." + std::to_string(d.points));
+    if (std::find(d.seeds.begin(), d.seeds.end(), r.seed) == d.seeds.end())
+      return invalid_argument(field + ".seed", "not one of the design's seeds");
+    if (!seen.insert({static_cast<int>(r.experiment), r.point, r.seed}).second)
+      return invalid_argument(field, "the same experiment, point and seed twice");
+    if (r.state != "succeeded" && r.state != "failed" && r.state != "pending")
+      return invalid_argument(field + ".state", "succeeded, failed or pending");
+    for (const auto& in : d.inputs_of(r.experiment)) {
+      auto it = r.params.find(in.param);
+      if (it == r.params.end() || !(it->second >= in.lo && it->second <= in.hi))
+        return invalid_argument(field + ".params." + in.param, "missing or outside the input's range");
+    }
+    if (r.state == "succeeded") versions.insert(r.physics_version);
+  }
+  if (versions.size() > 1) {
+    std::string list;
+    for (const auto& v : versions) list += (list.empty() ? "" : ", ") + (v.empty() ? std::string("(none)") : v);
+    return Status(Error{Error::Code::kFailedPrecondition, "runs",
+                        "the runs come from several physics versions (" + list + "): rebuild under one"});
+  }
+  if (!versions.empty() && *versions.begin() != d.physics_version)
+    return invalid_argument("physics_version", "the file says " + d.physics_version + ", its runs " + *versions.begin());
+  return Status::Ok();
+}
+
+}  // namespace dem::loop
