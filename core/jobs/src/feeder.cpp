@@ -524,7 +524,7 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
     }
   }
   // Steady averages.
-  std::vector<double> tq, hold, hold_t, hold_tot, por, np;
+  std::vector<double> tq, hold, hold_tot, por, np;
   std::vector<double> pitch_mass;
   int pitch_n = 0;
   for (std::size_t k = 0; k < samples.size(); ++k) {
@@ -532,7 +532,6 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
     if (x.t + 1e-12 < steady_start) continue;
     if (k > 0) tq.push_back(x.torque);
     hold.push_back(x.holdup);
-    hold_t.push_back(x.t);
     hold_tot.push_back(x.holdup_total);
     if (x.porosity >= 0) por.push_back(x.porosity);
     np.push_back(x.particles);

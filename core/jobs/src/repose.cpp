@@ -64,6 +64,7 @@ constexpr double kRisingPourDepth = 4.0;
 // The words that mark a result the tester would not have measured (clients that collect
 // results as data, such as an emulator, leave such runs out).
 constexpr const char* kNotAMeasurement = "NOT A MEASUREMENT: ";
+constexpr const char* kOverflowed = "the heap overflowed the table";  // the one tester's stop
 
 std::string fmt(double v) {
   std::ostringstream s;
@@ -208,7 +209,6 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
   std::int64_t funnel_removed = 0;
   double heap_top = 0;  // rising pour: the highest still particle near the axis, top of sphere
   std::string stop_reason;
-  static constexpr const char* kOverflowed = "the heap overflowed the table";
   std::vector<double> pour_series;  // time, poured particles, fallen g, ke_rel
   double wall_before = 0;
   bool resumed = false;
@@ -463,7 +463,9 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
   if (stop_reason != kOverflowed)
     notes.push_back(std::string(kNotAMeasurement) + "the pour stopped because " + stop_reason +
                     ", not because the heap overflowed: the tester's angle is that of a heap covering its whole table (" +
-                    (stop_reason.find("funnel") != std::string::npos ? "raise funnel_height" : "widen funnel_outlet_diameter, pour longer (sim_time) or allow more particles (max_particles)") +
+                    (stop_reason.find("funnel") != std::string::npos ? "raise funnel_height"
+                     : s.rising_pour ? "pour longer (sim_time) or allow more particles (max_particles)"
+                                     : "widen funnel_outlet_diameter, pour longer (sim_time) or allow more particles (max_particles)") +
                     ")");
   if (!at_rest) {
     notes.push_back("the heap did not reach the settling threshold within settle_time_max");
