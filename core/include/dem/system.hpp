@@ -9,6 +9,19 @@
 //   4. forces: pairs (per pair, then gathered per particle), then walls, then gravity
 //   5. v += ½dt F/m, ω += ½dt τ/I; a NaN or runaway speed stops the run with an error
 //      naming the step and the particle
+//
+// Threading contract (the one place it is stated): in every pass of a step, each thread
+// owns one contiguous run of particles (the split of dem/thread_split.hpp, moved between
+// steps to balance the threads); it writes only its own particles' state, and the pair
+// forces it owes a particle of another run go to that pair's slot, gathered by the owner
+// after the force phase's one barrier. Every particle's force is summed in one fixed
+// order (its pair row, its partners' shares, gravity, the walls in turn), so a result is
+// the same bit for bit at any thread count and wherever the runs are split.
+//
+// The rooms (core/src/system/): setup.cpp (set-up, insertion and removal, diagnostics),
+// lists.cpp (pair and wall neighbour lists), pair_forces.cpp (pair rows, scalar and
+// AVX2), force_phase.cpp (the threads' schedule, wall contacts, the model's dispatch),
+// time_loop.cpp (integration, outlets and counters, the blow-up guard).
 #include <functional>
 #include <memory>
 #include <string>
