@@ -9,6 +9,7 @@ add_library(dem_jobs STATIC
   src/feeder.cpp
   src/injector.cpp
   src/job_common.cpp
+  src/job_kinds.cpp
   src/model.cpp
   src/repose.cpp
   src/run_job.cpp

@@ -9,8 +9,11 @@
 #include <fstream>
 #include <iterator>
 #include <map>
+#include <set>
 
 #include "dem/jobs/run_job.hpp"
+#include "dem/jobs/params_text.hpp"
+#include "job_kinds.hpp"
 
 using namespace dem;
 
@@ -76,7 +79,51 @@ jobs::RunControl cancellable(const std::string& checkpoint, std::atomic<bool>& c
   return c;
 }
 
+// The scalars a run reported are those its kind's descriptor declares (job_kinds.hpp).
+void expect_declared_results(const v1::JobResult& r) {
+  const jobs::detail::JobKindInfo* kind = jobs::detail::find_job_kind(r.kind());
+  ASSERT_NE(kind, nullptr);
+  std::set<std::string> reported, declared(kind->results.begin(), kind->results.end());
+  for (const auto& sc : r.scalars()) reported.insert(sc.name());
+  EXPECT_EQ(reported, declared) << kind->name;
+  EXPECT_EQ(declared.size(), kind->results.size()) << kind->name << " declares a result twice";
+}
+
 }  // namespace
+
+// Every job kind of spec.proto has one descriptor, under its proto name, with values for
+// every preset and the phases its progress reports.
+TEST(JobKinds, EveryProtoKindHasOneDescriptorWithValuesForEveryPreset) {
+  const auto* kinds = v1::JobKind_descriptor();
+  std::size_t named = 0;
+  for (int i = 0; i < kinds->value_count(); ++i) {
+    const auto kind = v1::JobKind(kinds->value(i)->number());
+    if (kind == v1::JOB_KIND_UNSPECIFIED) continue;
+    ++named;
+    const jobs::detail::JobKindInfo* info = jobs::detail::find_job_kind(kind);
+    ASSERT_NE(info, nullptr) << kinds->value(i)->name();
+    EXPECT_EQ(info->name, jobs::kind_name(kind));
+    EXPECT_EQ(jobs::parse_kind(info->name).value(), kind);
+    std::set<std::string> presets;
+    for (const auto& pd : info->preset_defaults) presets.insert(pd.preset);
+    EXPECT_EQ(presets, (std::set<std::string>{"paper", "quick", "test"})) << info->name;
+    EXPECT_FALSE(info->phases.empty());
+    EXPECT_FALSE(info->results.empty());
+    for (const char* preset : {"paper", "quick", "test"}) {
+      v1::JobSpec spec;
+      spec.set_kind(kind);
+      spec.set_preset(preset);
+      auto resolved = jobs::resolve_spec(spec);
+      ASSERT_TRUE(resolved.ok()) << info->name << " " << preset << ": " << resolved.error().to_string();
+      auto cost = jobs::estimate_cost(*resolved);
+      ASSERT_TRUE(cost.ok());
+      EXPECT_GT(cost->particles, 0);
+      // The longest run covers at least the planned simulated time.
+      EXPECT_GE(jobs::longest_sim_time(*resolved), resolved->params().sim_time()) << info->name << " " << preset;
+    }
+  }
+  EXPECT_EQ(jobs::detail::job_kinds().size(), named);
+}
 
 TEST(ReposeJob, TestPresetGivesAFiniteAngleAndPackingInsidePhysicalBounds) {
   const v1::JobSpec spec = test_spec(v1::REPOSE);
@@ -97,6 +144,7 @@ TEST(ReposeJob, TestPresetGivesAFiniteAngleAndPackingInsidePhysicalBounds) {
   EXPECT_NEAR(m["bulk_density_kg_m3"], 1521 * (1 - m["porosity"]), 1e-6);
   EXPECT_GT(m["heap_particles"], 20);
   expect_provenance(*r, spec);
+  expect_declared_results(*r);
   ASSERT_GE(r->series_size(), 1);
 
   // Same spec and seed: the same numbers. (One thread: a small system on an oversubscribed
@@ -115,6 +163,58 @@ TEST(ReposeJob, TestPresetGivesAFiniteAngleAndPackingInsidePhysicalBounds) {
   EXPECT_TRUE(std::isfinite(mf["repose_angle_deg"]));
   EXPECT_GT(mf["funnel_removed_particles"], 0) << "the funnel held powder when the pour stopped";
   EXPECT_NE(mf["repose_angle_deg"], m["repose_angle_deg"]);
+}
+
+// The repose job cancelled while it pours resumes to the uninterrupted run's numbers (its
+// pour state and the pour's random stream are in the checkpoint); a checkpoint whose job
+// state lacks a field is refused, naming the checkpoint, not half restored.
+TEST(ReposeJob, CancelWhilePouringResumesBitForBitAndADamagedStateIsRefused) {
+  const v1::JobSpec spec = test_spec(v1::REPOSE);
+  auto whole = run(spec);
+  ASSERT_TRUE(whole.ok()) << whole.error().to_string();
+  const std::string ckpt = testing::TempDir() + "repose_resume.ckpt";
+  std::filesystem::remove(ckpt);
+  std::atomic<bool> cancel{false};
+  jobs::RunControl c = cancellable(ckpt, cancel);
+  c.on_progress = [&](const jobs::Progress& p) {
+    if (p.phase == "pouring" && p.sim_time > 0.2 && !cancel) cancel = true;
+  };
+  auto first = jobs::run_job(spec, c);
+  ASSERT_FALSE(first.ok());
+  EXPECT_EQ(first.error().code, Error::Code::kCancelled);
+  ASSERT_TRUE(std::filesystem::exists(ckpt));
+
+  // The job state is JSON after an 8-byte magic and its length: take one field out.
+  std::string bytes;
+  {
+    std::ifstream in(ckpt, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  const std::string key = "\"poured_mass\":";
+  const std::size_t at = bytes.find(key);
+  ASSERT_NE(at, std::string::npos);
+  std::string damaged = bytes;
+  damaged.replace(at, key.size(), "\"poured_masX\":");
+  {
+    std::ofstream out(ckpt, std::ios::binary | std::ios::trunc);
+    out << damaged;
+  }
+  cancel = false;
+  c.on_progress = {};
+  auto refused = jobs::run_job(spec, c);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.error().field, "checkpoint_path");
+  EXPECT_NE(refused.error().message.find("poured_mass"), std::string::npos) << refused.error().message;
+
+  {
+    std::ofstream out(ckpt, std::ios::binary | std::ios::trunc);
+    out << bytes;
+  }
+  auto resumed = jobs::run_job(spec, c);
+  ASSERT_TRUE(resumed.ok()) << resumed.error().to_string();
+  EXPECT_TRUE(resumed->provenance().resumed());
+  EXPECT_EQ(scalars(*resumed), scalars(*whole));
+  std::filesystem::remove(ckpt);
 }
 
 TEST(ShortFeederJob, TestPresetDischargesWithAlphaBelowTheGeometricBound) {
@@ -253,6 +353,8 @@ TEST(LongFeederJob, TestPresetRunsEndToEnd) {
   EXPECT_GT(m["alpha_g_per_rev"], 0);
   EXPECT_GT(m["holdup_g"], scalars(short_feeder_result())["holdup_g"]) << "a longer trough holds more";
   expect_provenance(*r, spec);
+  expect_declared_results(*r);
+  expect_declared_results(short_feeder_result());
 }
 
 // At the test preset the barrel's pre-fill is above its steady fill and still emptying

@@ -24,8 +24,11 @@
 
 #include "dem/analysis/analysis.hpp"
 #include "injector.hpp"
+#include "job_kinds.hpp"
 #include "jobs_internal.hpp"
 #include "model.hpp"
+#include "phased_run.hpp"
+#include "spec_checks.hpp"
 
 namespace dem::jobs::detail {
 namespace {
@@ -216,12 +219,11 @@ struct Sample {
   double particles = 0;
 };
 
-nlohmann::json to_json(const Sample& s) {
-  return {{"t", s.t},   {"m", s.discharged},          {"tq", s.torque}, {"h", s.holdup}, {"ht", s.holdup_total},
-          {"por", s.porosity}, {"pm", s.pitch_mass}, {"n", s.particles}};
+void to_json(nlohmann::json& j, const Sample& s) {
+  j = {{"t", s.t},   {"m", s.discharged},          {"tq", s.torque}, {"h", s.holdup}, {"ht", s.holdup_total},
+       {"por", s.porosity}, {"pm", s.pitch_mass}, {"n", s.particles}};
 }
-Sample sample_from_json(const nlohmann::json& j) {
-  Sample s;
+void from_json(const nlohmann::json& j, Sample& s) {
   s.t = j.at("t");
   s.discharged = j.at("m");
   s.torque = j.at("tq");
@@ -230,7 +232,6 @@ Sample sample_from_json(const nlohmann::json& j) {
   s.porosity = j.at("por");
   s.pitch_mass = j.at("pm").get<std::vector<double>>();
   s.particles = j.at("n");
-  return s;
 }
 
 // The hold-up's drift over the samples from t_from on, as a fraction of the discharge
@@ -345,12 +346,9 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
   double prefill_asked = 0, prefill_placed = 0;  // particles
   std::int64_t extra_windows = 0;
   std::vector<Sample> samples;
-  double wall_before = 0;
-  bool resumed = false;
 
-  // The job's scalar state, saved to and restored from the checkpoint by this one list.
+  // The job's own state, saved to and restored from the checkpoint by this one list.
   auto state_fields = [&](auto&& field) {
-    field("phase", phase);
     field("t_screw", t_screw);
     field("m0", m0);
     field("next_topup", next_topup);
@@ -360,37 +358,18 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
     field("prefill_asked", prefill_asked);
     field("prefill_placed", prefill_placed);
     field("extra_windows", extra_windows);
+    field("topup_rng", topup);
+    field("samples", samples);
   };
-  auto state_json = [&](double wall_total) {
-    nlohmann::json j;
-    j["spec_hash"] = hash;
-    save_state_fields(j, state_fields);
-    j["topup_rng"] = rng_json(topup.rng_state());
-    j["wall_seconds"] = wall_total;
-    auto& arr = j["samples"] = nlohmann::json::array();
-    for (const Sample& x : samples) arr.push_back(to_json(x));
-    return j;
-  };
-
-  if (!control.checkpoint_path.empty() && std::filesystem::exists(control.checkpoint_path)) {
-    auto st = read_job_checkpoint(control.checkpoint_path, sys, hash);
-    if (!st.ok()) return st.error();
-    try {
-      const nlohmann::json& j = *st;
-      restore_state_fields(j, state_fields);
-      topup.set_rng_state(rng_from_json(j.at("topup_rng")));
-      wall_before = j.at("wall_seconds");
-      for (const auto& x : j.at("samples")) samples.push_back(sample_from_json(x));
-    } catch (const std::exception& e) {
-      return Error{Error::Code::kIo, "checkpoint_path", std::string("damaged job state: ") + e.what()};
-    }
-    if (phase == "turning") {
+  JobPhases phases;
+  phases.resumed = [&] {
+    if (phase == "turning")
       for (int w : {s.screw, s.shaft, s.shaft_end}) sys.set_wall_angular_velocity(w, s.omega);
-    }
-    resumed = true;
-  } else {
-    // Fresh start: pre-fill the barrel from the bottom up on a lattice (dense enough for
-    // the fill a running feeder keeps), and fill the hopper at random, clear of the walls.
+    t_end += double(extra_windows) * window_model;  // a resumed run that had run on
+  };
+  phases.fresh_start = [&] {
+    // Pre-fill the barrel from the bottom up on a lattice (dense enough for the fill a
+    // running feeder keeps), and fill the hopper at random, clear of the walls.
     const double prefill_n = p.prefill_fraction() * g.free_area * g.L_tot * kSettledSolidFraction / v_p;
     if (prefill_n >= 1) {
       InjectionRegion bar;
@@ -408,13 +387,10 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
     hop.hi = Vec3(g.L_h, g.hw, g.z_top);
     Injector fill(hop, model->size, Vec3(0, 0, -0.3), spec.seed() * 3 + 3);
     fill.inject(sys, int(g.L_h * 2 * g.hw * g.z_top * kPlacementSolidFraction / v_p), kPlacementAttempts, true);
-  }
-
-  t_end += double(extra_windows) * window_model;  // a resumed run that had run on
-  StepGuard guard(control, t_end, wall_before);
-  guard.set_turning_walls({s.screw, s.shaft, s.shaft_end});  // still while the hopper fills
-  guard.set_phase(phase);
-  auto save = [&]() { return write_job_checkpoint(control.checkpoint_path, state_json(guard.total_wall_seconds()), sys); };
+  };
+  phases.sim_end = [&] { return t_end; };
+  // The screw and shaft turn only after the fill: still while the hopper fills.
+  phases.start = [&](StepGuard& guard) { guard.set_turning_walls({s.screw, s.shaft, s.shaft_end}); };
   auto torque_now = [&]() {
     return -(sys.wall_load(s.screw).axial_torque + sys.wall_load(s.shaft).axial_torque +
              sys.wall_load(s.shaft_end).axial_torque);
@@ -428,16 +404,14 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
     torque_steps = 0;
     samples.push_back(std::move(x));
   };
-  guard.report(sys);
-
   const double measured_span = p.steady_windows() * window_model;
-  while (true) {
+  phases.before_step = [&](StepGuard& guard) {
     if (sys.time() >= t_end - 0.5 * dt) {
-      if (phase != "turning" || extra_windows >= max_extra) break;
+      if (phase != "turning" || extra_windows >= max_extra) return false;
       const double t_now = sys.time() - t_screw;
       if (t_now > samples.back().t + 0.5 * dt) take_sample();
       const double drift = holdup_drift_since(samples, t_now - measured_span);
-      if (!(std::abs(drift) > kMaxHoldupDrift)) break;  // steady, or nothing discharged
+      if (!(std::abs(drift) > kMaxHoldupDrift)) return false;  // steady, or nothing discharged
       ++extra_windows;
       t_end += window_model;
       guard.set_sim_end(t_end);
@@ -458,7 +432,9 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
       topup.inject(sys, topup_count, kTopUpAttempts, false);
       next_topup += kTopUpInterval;
     }
-    if (Status st = sys.step(); !st.ok()) return st.error();
+    return true;
+  };
+  phases.after_step = [&] {
     if (phase == "turning") {
       torque_sum += torque_now();
       ++torque_steps;
@@ -467,16 +443,17 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
         next_sample += sample_dt;
       }
     }
-    if (Status st = guard.after_step(sys, save); !st.ok()) return st.error();
-  }
+  };
   // A last sample at the very end, so that the last whole window (which ends there) is
   // measured, not cut short by the sampling interval.
-  if (phase == "turning" && !samples.empty() && sys.time() - t_screw > samples.back().t + 0.5 * dt) take_sample();
-  guard.report(sys);
+  phases.finish = [&] {
+    if (phase == "turning" && !samples.empty() && sys.time() - t_screw > samples.back().t + 0.5 * dt) take_sample();
+  };
+  auto run = run_phased(sys, hash, control, phase, state_fields, phases);
+  if (!run.ok()) return run.error();
 
   // ---------------------------------------------------------------- analysis
   JobOutput out;
-  out.resumed = resumed;
   v1::JobResult& r = out.result;
   r.set_kind(spec.kind());
   std::vector<std::string>& notes = out.notes;
@@ -643,13 +620,132 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
     notes.push_back("alpha_geometric_bound_g_per_rev uses random close packing 0.64 (estimated): the trough probe was empty");
   if (sys.stats().lost_particles > 0)
     notes.push_back(std::to_string(sys.stats().lost_particles) + " particles left the domain outside the outlet");
-  out.wall_seconds = guard.total_wall_seconds();
-  out.sim_time = sys.time();
-  out.particle_steps = sys.stats().particle_steps;
-  out.steps = sys.stats().steps;
-  out.list_rebuilds = sys.stats().rebuilds;
-  out.wall_list_rebuilds = sys.stats().wall_list_rebuilds;
+  record_run(out, *run, sys);
   return out;
+}
+
+
+namespace {
+
+Status validate_feeder(v1::Params& p) {
+  const Checker c(p);
+  const double d = p.particle_diameter();
+  DEM_CHECK(c.range("rps", 0, 10, true, "rev/s"));
+  DEM_CHECK(c.range("rpm_scale", 0, 1000, true, ""));
+  DEM_CHECK(c.range("barrel_diameter", 0, 0.5, true, "m"));
+  DEM_CHECK(c.range("flight_diameter", 0, p.barrel_diameter(), true, "m (at most barrel_diameter)"));
+  DEM_CHECK(c.range("shaft_diameter", 0, p.flight_diameter(), true, "m (below flight_diameter)"));
+  if (p.shaft_diameter() >= p.flight_diameter())
+    return invalid_argument("params.shaft_diameter", "must be smaller than flight_diameter");
+  DEM_CHECK(c.range("feeder_length", 0, 10, true, "m"));
+  DEM_CHECK(c.range("pitch", 0, p.feeder_length(), true, "m (at most feeder_length)"));
+  DEM_CHECK(c.range("flight_thickness", 0, 0.5 * p.pitch(), true, "m (at most half the pitch)"));
+  if (p.pitch() - p.flight_thickness() <= d)
+    return invalid_argument("params.pitch", "the gap between flight turns (pitch - flight_thickness = " +
+                                                num(p.pitch() - p.flight_thickness()) +
+                                                " m) must exceed the particle diameter " + num(d) + " m");
+  if (0.5 * (p.barrel_diameter() - p.shaft_diameter()) <= d)
+    return invalid_argument("params.particle_diameter",
+                            "particles must fit between shaft and barrel ((barrel_diameter - shaft_diameter)/2 = " +
+                                num(0.5 * (p.barrel_diameter() - p.shaft_diameter())) + " m)");
+  DEM_CHECK(c.range("hopper_length", 2 * d, p.feeder_length(), false, "m (2 particle diameters to feeder_length)"));
+  DEM_CHECK(c.range("hopper_width", 2 * d, p.barrel_diameter(), false, "m (2 particle diameters to barrel_diameter)"));
+  DEM_CHECK(c.range("hopper_height", 2 * d, 1, false, "m (from 2 particle diameters)"));
+  DEM_CHECK(c.range("feed_window", 0, 1000, true, "physical s"));
+  DEM_CHECK(c.range("fill_time", 0, 100, false, "s"));
+  DEM_CHECK(c.range("prefill_fraction", 0, 0.9, false, ""));
+  DEM_CHECK(c.range("transient_revolutions", 0, 1e4, false, "rev"));
+  DEM_CHECK(c.range("steady_windows", 1, 1e3, false, "windows"));
+  DEM_CHECK(c.range("max_extra_windows", 0, 1e3, false, "windows"));
+  if (p.max_extra_windows() != std::floor(p.max_extra_windows()))
+    return invalid_argument("params.max_extra_windows", "is " + num(p.max_extra_windows()) + "; it must be a whole number");
+  if (!is_set(p, "sim_time")) {
+    // Long enough for the start-up and then the asked-for number of feed windows.
+    const double model_rps = p.rps() * p.rpm_scale();
+    p.set_sim_time(p.transient_revolutions() / model_rps + p.steady_windows() * p.feed_window() / p.rpm_scale());
+  }
+  return Status::Ok();
+}
+
+// The barrel annulus (hopper to outlet) and the hopper, at random close packing.
+double feeder_most_particles(const v1::Params& p) {
+  const double d = p.particle_diameter();
+  const double annulus = 0.25 * kPi * (p.barrel_diameter() * p.barrel_diameter() - p.shaft_diameter() * p.shaft_diameter());
+  const double volume = annulus * (p.hopper_length() + p.feeder_length()) +
+                        p.hopper_length() * p.hopper_width() * (p.hopper_height() + p.barrel_diameter());
+  return kRandomClosePacking * volume / (kPi / 6.0 * d * d * d);
+}
+
+// The short and the long feeder differ in their preset values only.
+JobKindInfo feeder_kind(v1::JobKind kind, const char* name, std::vector<PresetDefaults> preset_defaults) {
+  return JobKindInfo{
+      .kind = kind,
+      .name = name,
+      .params = ParamsGroup::kFeeder,
+      .preset_defaults = std::move(preset_defaults),
+      // The seed's feeders (Figure 1, Table 1) and the dimensions the seed does not give.
+      .defaults = {{"rps", "0.8"},
+                   {"rpm_scale", "33"},
+                   {"pitch", "0.03"},
+                   {"flight_thickness", "0.002"},
+                   {"barrel_diameter", "0.045"},
+                   {"flight_diameter", "0.035"},
+                   {"shaft_diameter", "0.018"},
+                   {"hopper_length", "0.06"},
+                   {"hopper_width", "0.045"},
+                   {"hopper_height", "0.03"},
+                   {"feed_window", "5"},
+                   // The turning screw moves particles fast: a wider skin rebuilds the lists less often
+                   // (quick short feeder, 2 threads: skin 0.15 -> 117 s, 0.25 -> 100 s, 0.4 -> 103 s).
+                   {"skin", "0.25"}},
+      .validate = validate_feeder,
+      .phases = {"filling", "turning"},
+      .results = {"feed_rate_g_s", "feed_rate_stderr_g_s", "alpha_g_per_rev", "alpha_stderr_g_per_rev", "holdup_g",
+                  "holdup_total_g", "holdup_drift_fraction", "extra_windows", "prefill_placed_fraction",
+                  "fill_per_pitch_g", "fill_solid_fraction", "fill_degree", "porosity", "bulk_density_kg_m3",
+                  "torque_n_m", "power_w", "froude", "model_feed_rate_g_s", "model_rps", "omega_rad_s",
+                  "steady_start_s", "steady_start_rev", "feed_windows", "discharged_g",
+                  "alpha_geometric_bound_g_per_rev", "volumetric_efficiency", "mean_particles",
+                  "coarse_grain_ratio", "bond_number", "bond_number_wall"},
+      .run = run_feeder,
+      // The fill, sim_time and every extra window the job may add.
+      .longest_sim_time = [](const v1::Params& p) {
+        return p.fill_time() + p.sim_time() + p.max_extra_windows() * p.feed_window() / p.rpm_scale();
+      },
+      .most_particles = feeder_most_particles,
+  };
+}
+
+}  // namespace
+
+const JobKindInfo& short_feeder_kind() {
+  static const JobKindInfo kKind = feeder_kind(
+      v1::SHORT_FEEDER, "short_feeder",
+      {{"paper",
+        {{"feeder_length", "0.215"}, {"fill_time", "0.08"}, {"prefill_fraction", "0.6"},
+         {"transient_revolutions", "12"}, {"steady_windows", "4"}, {"max_extra_windows", "4"}}},
+       {"quick",
+        {{"feeder_length", "0.215"}, {"fill_time", "0.08"}, {"prefill_fraction", "0.6"},
+         {"transient_revolutions", "9"}, {"steady_windows", "3"}, {"max_extra_windows", "8"}}},
+       {"test",
+        {{"feeder_length", "0.215"}, {"fill_time", "0.04"}, {"prefill_fraction", "0.6"},
+         {"transient_revolutions", "2"}, {"steady_windows", "2"}, {"feed_window", "2"}, {"max_extra_windows", "0"}}}});
+  return kKind;
+}
+
+const JobKindInfo& long_feeder_kind() {
+  static const JobKindInfo kKind = feeder_kind(
+      v1::LONG_FEEDER, "long_feeder",
+      {{"paper",
+        {{"feeder_length", "1.155"}, {"fill_time", "0.08"}, {"prefill_fraction", "0.6"},
+         {"transient_revolutions", "8"}, {"steady_windows", "4"}, {"max_extra_windows", "4"}}},
+       {"quick",
+        {{"feeder_length", "1.155"}, {"fill_time", "0.04"}, {"prefill_fraction", "0.6"},
+         {"transient_revolutions", "2"}, {"steady_windows", "3"}, {"max_extra_windows", "4"}}},
+       {"test",
+        {{"feeder_length", "1.155"}, {"fill_time", "0.04"}, {"prefill_fraction", "0.6"},
+         {"transient_revolutions", "2"}, {"steady_windows", "2"}, {"feed_window", "2"}, {"max_extra_windows", "0"}}}});
+  return kKind;
 }
 
 }  // namespace dem::jobs::detail

@@ -147,11 +147,4 @@ void add_series(v1::JobResult& r, const std::string& name, const std::vector<std
   for (double v : row_major) s->add_values(v);
 }
 
-nlohmann::json rng_json(const std::array<std::uint64_t, 4>& s) { return nlohmann::json::array({s[0], s[1], s[2], s[3]}); }
-
-std::array<std::uint64_t, 4> rng_from_json(const nlohmann::json& j) {
-  return {j.at(0).get<std::uint64_t>(), j.at(1).get<std::uint64_t>(), j.at(2).get<std::uint64_t>(),
-          j.at(3).get<std::uint64_t>()};
-}
-
 }  // namespace dem::jobs::detail

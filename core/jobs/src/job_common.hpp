@@ -89,8 +89,5 @@ void restore_state_fields(const nlohmann::json& j, Fields&& fields) {
   fields([&](const char* name, auto& value) { j.at(name).get_to(value); });
 }
 
-// JSON of a vector of doubles and back (the job state).
-nlohmann::json rng_json(const std::array<std::uint64_t, 4>& s);
-std::array<std::uint64_t, 4> rng_from_json(const nlohmann::json& j);
 
 }  // namespace dem::jobs::detail

@@ -152,22 +152,25 @@ std::string param_text(const v1::Params& params, std::string_view name) {
   return out;
 }
 
+// A kind's name is its spec.proto enum name in lower case: a new kind needs no table here.
 Result<v1::JobKind> parse_kind(std::string_view text) {
   std::string t = lower(text);
   std::replace(t.begin(), t.end(), '-', '_');
-  if (t == "repose") return v1::REPOSE;
-  if (t == "short_feeder") return v1::SHORT_FEEDER;
-  if (t == "long_feeder") return v1::LONG_FEEDER;
-  return invalid_argument("kind", "unknown job kind \"" + std::string(text) + "\" (repose, short_feeder or long_feeder)");
+  std::string list;
+  const pb::EnumDescriptor* kinds = v1::JobKind_descriptor();
+  for (int i = 0; i < kinds->value_count(); ++i) {
+    const auto kind = v1::JobKind(kinds->value(i)->number());
+    if (kind == v1::JOB_KIND_UNSPECIFIED) continue;
+    const std::string name = kind_name(kind);
+    if (t == name) return kind;
+    list += (list.empty() ? "" : i + 1 == kinds->value_count() ? " or " : ", ") + name;
+  }
+  return invalid_argument("kind", "unknown job kind \"" + std::string(text) + "\" (" + list + ")");
 }
 
 std::string kind_name(v1::JobKind kind) {
-  switch (kind) {
-    case v1::REPOSE: return "repose";
-    case v1::SHORT_FEEDER: return "short_feeder";
-    case v1::LONG_FEEDER: return "long_feeder";
-    default: return "unspecified";
-  }
+  if (kind == v1::JOB_KIND_UNSPECIFIED || !v1::JobKind_IsValid(kind)) return "unspecified";
+  return lower(v1::JobKind_Name(kind));
 }
 
 }  // namespace dem::jobs

@@ -25,8 +25,11 @@
 #include "dem/analysis/analysis.hpp"
 #include "dem/random.hpp"
 #include "injector.hpp"
+#include "job_kinds.hpp"
 #include "jobs_internal.hpp"
 #include "model.hpp"
+#include "phased_run.hpp"
+#include "spec_checks.hpp"
 
 namespace dem::jobs::detail {
 namespace {
@@ -210,12 +213,8 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
   double heap_top = 0;  // rising pour: the highest still particle near the axis, top of sphere
   std::string stop_reason;
   std::vector<double> pour_series;  // time, poured particles, fallen g, ke_rel
-  double wall_before = 0;
-  bool resumed = false;
-
-  // The job's scalar state, saved to and restored from the checkpoint by this one list.
+  // The job's own state, saved to and restored from the checkpoint by this one list.
   auto state_fields = [&](auto&& field) {
-    field("phase", phase);
     field("pour_credit", pour_credit);
     field("next_pour", next_pour);
     field("next_check", next_check);
@@ -231,32 +230,8 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
     field("stop_reason", stop_reason);
     field("heap_top", heap_top);
     field("pour_series", pour_series);
+    field("pour_rng", pourer);
   };
-  auto state_json = [&](double wall_total) {
-    nlohmann::json j;
-    j["spec_hash"] = hash;
-    save_state_fields(j, state_fields);
-    j["pour_rng"] = rng_json(pourer.rng_state());
-    j["wall_seconds"] = wall_total;
-    return j;
-  };
-  if (!control.checkpoint_path.empty() && std::filesystem::exists(control.checkpoint_path)) {
-    auto st = read_job_checkpoint(control.checkpoint_path, sys, hash);
-    if (!st.ok()) return st.error();
-    try {
-      const nlohmann::json& j = *st;
-      restore_state_fields(j, state_fields);
-      pourer.set_rng_state(rng_from_json(j.at("pour_rng")));
-      wall_before = j.at("wall_seconds");
-    } catch (const std::exception& e) {
-      return Error{Error::Code::kIo, "checkpoint_path", std::string("damaged job state: ") + e.what()};
-    }
-    resumed = true;
-  }
-
-  StepGuard guard(control, t_end_bound, wall_before);
-  guard.set_phase(phase);
-  auto save = [&]() { return write_job_checkpoint(control.checkpoint_path, state_json(guard.total_wall_seconds()), sys); };
   // Kinetic energy per particle in units of m g d (m of the mean particle).
   const double energy_unit = model->particle_mass * kGravity * d;
   auto kinetic_rel = [&]() {
@@ -303,9 +278,9 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
     }
     return top;
   };
-  guard.report(sys);
-
-  while (phase != "done") {
+  JobPhases phases;
+  phases.sim_end = [&] { return t_end_bound; };
+  phases.before_step = [&](StepGuard& guard) {
     if (phase == "pouring") {
       if (sys.time() >= next_pour - 0.5 * dt) {
         if (s.rising_pour) {
@@ -355,17 +330,15 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
       if (ke_rel < p.settle_kinetic_energy() || sys.time() >= pour_end + p.settle_time_max() - 0.5 * dt) {
         settle_end = sys.time();
         phase = "done";
-        break;
       }
     }
-    if (Status st = sys.step(); !st.ok()) return st.error();
-    if (Status st = guard.after_step(sys, save); !st.ok()) return st.error();
-  }
-  guard.report(sys);
+    return phase != "done";
+  };
+  auto run = run_phased(sys, hash, control, phase, state_fields, phases);
+  if (!run.ok()) return run.error();
 
   // ---------------------------------------------------------------- measurement
   JobOutput out;
-  out.resumed = resumed;
   v1::JobResult& r = out.result;
   r.set_kind(spec.kind());
   std::vector<std::string>& notes = out.notes;
@@ -473,13 +446,86 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
     notes.push_back("at rest but for its fastest 1 % (particles swinging on adhesive contacts or rattling): " +
                     fmt(ke_rel) + " m g d at the 99 % quantile");
   }
-  out.wall_seconds = guard.total_wall_seconds();
-  out.sim_time = sys.time();
-  out.particle_steps = sys.stats().particle_steps;
-  out.steps = sys.stats().steps;
-  out.list_rebuilds = sys.stats().rebuilds;
-  out.wall_list_rebuilds = sys.stats().wall_list_rebuilds;
+  record_run(out, *run, sys);
   return out;
+}
+
+
+namespace {
+
+Status validate_repose(v1::Params& p) {
+  const Checker c(p);
+  const double d = p.particle_diameter();
+  DEM_CHECK(c.range("table_diameter", 4 * d, 1, false, "m (from 4 particle diameters)"));
+  DEM_CHECK(c.range("funnel_outlet_diameter", 2 * d, p.table_diameter(), false,
+                    "m (2 particle diameters to table_diameter)"));
+  DEM_CHECK(c.range("funnel_top_diameter", p.funnel_outlet_diameter(), 1, true, "m (above funnel_outlet_diameter)"));
+  DEM_CHECK(c.range("funnel_height", 2 * d, 2, false, "m"));
+  DEM_CHECK(c.range("pour_rate", 0, 1e8, true, "particles/s"));
+  if (!(p.max_particles() >= 10 && p.max_particles() <= 50000000))
+    return invalid_argument("params.max_particles", "is " + std::to_string(p.max_particles()) +
+                                                        "; it must lie in [10, 5e7]");
+  DEM_CHECK(c.range("settle_kinetic_energy", 0, 1, true, "(kinetic energy per particle / m g d)"));
+  DEM_CHECK(c.range("settle_time_max", 0, 100, true, "s"));
+  DEM_CHECK(c.range("overflow_fraction", 0, 1, true, ""));
+  DEM_CHECK(c.range("table_roughness", 0, 0.5, false, "particle diameters"));
+  DEM_CHECK(c.range("pour_drop_diameters", 0, 100, false, "particle diameters (0 = the fixed funnel)"));
+  return Status::Ok();
+}
+
+}  // namespace
+
+const JobKindInfo& repose_kind() {
+  static const JobKindInfo kKind{
+      .kind = v1::REPOSE,
+      .name = "repose",
+      .params = ParamsGroup::kRepose,
+      .preset_defaults =
+          {// Poured from a point 3 d above the heap's top (docs/jobs.md, "repose"), no higher
+           // than 120 mm: room for a 70 degree heap. The funnel (pour_drop_diameters = 0) has a
+           // 10 d outlet: narrower, cohesive model particles arch in it.
+           {"paper",
+            {{"table_diameter", "0.08"}, {"funnel_outlet_diameter", "0.015"}, {"funnel_top_diameter", "0.03"},
+             {"funnel_height", "0.12"}, {"pour_rate", "10000"}, {"max_particles", "60000"}, {"sim_time", "25"},
+             {"settle_time_max", "1.5"}, {"pour_drop_diameters", "3"}}},
+           // Poured from a point 3 d above the heap's top, no higher than 140 mm (room for a
+           // 70 degree heap; one at Bo 21, mu_r 0.22 reached a 90 mm funnel at 62 deg). The
+           // fixed funnel of before (18 mm = 6 d outlet, 90 mm up) discharged about 1 600
+           // particles/s by Beverloo's law, below the pour rate, and arched at Bond numbers
+           // 15-21: no heap of the emulator's first design overflowed its table in 2 s; a wide
+           // one drops the stream 47 d onto the heap, which flattens cohesive heaps.
+           {"quick",
+            {{"table_diameter", "0.09"}, {"funnel_outlet_diameter", "0.03"}, {"funnel_top_diameter", "0.054"},
+             // The pour point passes about 1 700 particles/s (pour_rate_achieved): a heap at Bo 21
+             // overflowed the table after 3.95 s.
+             {"funnel_height", "0.14"}, {"pour_rate", "4000"}, {"max_particles", "12000"}, {"sim_time", "6"},
+             {"pour_drop_diameters", "3"},
+             // A heap of spheres without rolling resistance creeps for long after the pour:
+             // 0.5 s left all three quick seeds above a threshold on the mean kinetic energy
+             // (2e-4 to 1.5e-3 m g d), 1.5 s settled one and brought the others to 1.3e-4 and
+             // 2.4e-4 (the threshold is on the 99 % quantile since).
+             {"settle_time_max", "1.5"}}},
+           {"test",
+            {{"table_diameter", "0.12"}, {"funnel_outlet_diameter", "0.03"}, {"funnel_top_diameter", "0.06"},
+             {"funnel_height", "0.12"}, {"pour_rate", "2000"}, {"max_particles", "1500"}, {"sim_time", "1"},
+             {"settle_time_max", "0.3"}, {"pour_drop_diameters", "3"}}}},
+      .defaults = {{"settle_kinetic_energy", "1e-4"},
+                   {"overflow_fraction", "0.5"},
+                   {"table_roughness", "0.25"},
+                   {"pour_drop_diameters", "0"},
+                   {"skin", "0.15"}},
+      .validate = validate_repose,
+      .phases = {"pouring", "settling"},
+      .results = {"repose_angle_deg", "repose_angle_spread_deg", "porosity", "bulk_density_kg_m3", "heap_particles",
+                  "heap_mass_g", "poured_particles", "fallen_mass_g", "pour_time_s", "pour_rate_achieved",
+                  "settle_time_s", "funnel_removed_particles", "settled", "kinetic_energy_rel",
+                  "kinetic_energy_p95_rel", "kinetic_energy_p99_rel", "heap_apex_height_m", "coarse_grain_ratio",
+                  "bond_number", "bond_number_wall"},
+      .run = run_repose,
+      .longest_sim_time = [](const v1::Params& p) { return p.sim_time() + p.settle_time_max(); },
+      .most_particles = [](const v1::Params& p) { return double(p.max_particles()); },
+  };
+  return kKind;
 }
 
 }  // namespace dem::jobs::detail

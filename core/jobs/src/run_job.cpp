@@ -7,31 +7,21 @@
 #include <filesystem>
 #include <limits>
 
+#include "job_kinds.hpp"
 #include "jobs_internal.hpp"
 #include "model.hpp"
 
 namespace dem::jobs {
 
-namespace {
-constexpr double kRandomClosePacking = 0.64;  // solid fraction of a hopper filled at most
-}  // namespace
-
 Result<CostEstimate> estimate_cost(const v1::JobSpec& resolved) {
   const v1::Params& p = resolved.params();
   auto model = detail::make_model(p);
   if (!model.ok()) return model.error();
+  const detail::JobKindInfo* job = detail::find_job_kind(resolved.kind());
+  if (!job) return invalid_argument("kind", "job kind must be repose, short_feeder or long_feeder");
   CostEstimate c;
-  const double sim_time = longest_sim_time(resolved);
-  if (resolved.kind() == v1::REPOSE) {
-    c.particles = double(p.max_particles());
-  } else {
-    // The barrel annulus (hopper to outlet) and the hopper, at random close packing.
-    const double d = p.particle_diameter();
-    const double annulus = 0.25 * kPi * (p.barrel_diameter() * p.barrel_diameter() - p.shaft_diameter() * p.shaft_diameter());
-    const double volume = annulus * (p.hopper_length() + p.feeder_length()) +
-                          p.hopper_length() * p.hopper_width() * (p.hopper_height() + p.barrel_diameter());
-    c.particles = kRandomClosePacking * volume / (kPi / 6.0 * d * d * d);
-  }
+  const double sim_time = job->longest_sim_time(p);
+  c.particles = job->most_particles(p);
   const double dt = model->config.dt;
   c.steps = dt > 0 ? std::ceil(sim_time / dt) : std::numeric_limits<double>::infinity();
   c.particle_steps = c.particles * c.steps;
@@ -59,7 +49,7 @@ Result<v1::JobResult> run_job(const v1::JobSpec& spec, const RunControl& control
     std::filesystem::create_directories(run_control.vtk_dir, ec);
     if (ec) return Error{Error::Code::kIo, "vtk_dir", "cannot create " + run_control.vtk_dir + ": " + ec.message()};
   }
-  auto out = s.kind() == v1::REPOSE ? detail::run_repose(s, run_control) : detail::run_feeder(s, run_control);
+  auto out = detail::find_job_kind(s.kind())->run(s, run_control);  // resolve_spec refused unknown kinds
   if (!out.ok()) return out.error();
   detail::JobOutput& o = *out;
   v1::JobResult result = std::move(o.result);
