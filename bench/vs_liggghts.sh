@@ -4,13 +4,17 @@
 #
 #   bench/vs_liggghts.sh [--n 20000[,90000...]] [--all-sizes] [--steps 10000] [--warmup 1000]
 #                        [--cores 1,2] [--workdir DIR] [--liggghts-only | --ours-only]
-#                        [--repeat 1] [--no-build] [--no-install]
+#                        [--repeat 1] [--no-build] [--no-install] [--baseline PATH]
 #
 # --repeat R runs each pair (LIGGGHTS, then ours) R times in turn and reports the median
 # of each program's figures, the ratio of the medians, and the lowest and highest ratio
 # of a pair run back to back. Use it on a shared machine: on the 2-core machines this
 # project uses, the same core_bench run varied by +-15 % from one minute to the next
 # (1.32e7 to 1.66e7 particle-steps/s on 2 threads, 2026-12-18).
+#
+# --baseline PATH also runs a second core_bench (e.g. one built from an earlier commit) in
+# every round, right after ours, and reports ours / baseline: a refactor's speed against
+# the code before it, measured in the same minutes as LIGGGHTS.
 #
 # Environment: CORE_BENCH (path of core_bench; default build/core/core_bench, built if
 # needed), LIGGGHTS (default liggghts), MPIRUN (default mpirun), MPIRUN_FLAGS (extra flags),
@@ -36,6 +40,7 @@ RUN_LIGGGHTS=1
 RUN_OURS=1
 DO_BUILD=1
 DO_INSTALL=1
+BASELINE=""
 LIGGGHTS=${LIGGGHTS:-liggghts}
 MPIRUN=${MPIRUN:-mpirun}
 SETTLE_RANKS=${SETTLE_RANKS:-2}
@@ -67,6 +72,7 @@ while [[ $# -gt 0 ]]; do
     --ours-only) RUN_LIGGGHTS=0; shift ;;
     --no-build) DO_BUILD=0; shift ;;
     --no-install) DO_INSTALL=0; shift ;;
+    --baseline) BASELINE=$2; shift 2 ;;
     -h|--help) usage 0 ;;
     *) echo "unknown option: $1" >&2; usage 2 ;;
   esac
@@ -160,9 +166,12 @@ liggghts_rate() { # liggghts_rate N RANKS LX LY RESTART ROUND
   loop_rate "$log" | cut -d' ' -f1
 }
 
-ours_rate() { # ours_rate N THREADS ROUND
-  local n=$1 t=$2 log="$WORK/core_bench_N$1_t$2_r$3.log"
-  [[ -n $CORE_BENCH ]] || { echo "n/a"; return; }
+ours_rate() { # ours_rate N THREADS ROUND [BINARY TAG]: ours, or the binary given
+  local n=$1 t=$2 bin=${4:-$CORE_BENCH} tag=${5:-}
+  local log="$WORK/core_bench${tag}_N$1_t$2_r$3.log"
+  [[ -n $bin ]] || { echo "n/a"; return; }
+  local CORE_BENCH=$bin CORE_BENCH_HELP=$CORE_BENCH_HELP
+  [[ -z $tag ]] || CORE_BENCH_HELP=$("$bin" --help 2>&1 || true)
   local -a args=(--n "$n" --threads "$t" --steps "$STEPS")
   # optional flags, passed only when this core_bench offers them
   grep -q -- '--warmup' <<< "$CORE_BENCH_HELP" && args+=(--warmup "$WARMUP")
@@ -189,6 +198,7 @@ if [[ $RUN_OURS == 1 ]]; then ensure_core_bench; else CORE_BENCH=""; OURS_MISSIN
 [[ -z $OURS_MISSING ]] || echo "== core_bench not run: $OURS_MISSING" >&2
 CORE_BENCH_HELP=""
 [[ -n $CORE_BENCH ]] && CORE_BENCH_HELP=$("$CORE_BENCH" --help 2>&1 || true)
+[[ -z $BASELINE || -x $BASELINE ]] || die "--baseline $BASELINE is not an executable"
 
 STAMP=$(date -u +%Y-%m-%dT%H:%M:%SZ)
 RESULTS="$WORK/results_$(date -u +%Y%m%dT%H%M%SZ).txt"
@@ -198,7 +208,7 @@ for n in "${SIZES[@]}"; do
   rst=""
   [[ $RUN_LIGGGHTS == 1 ]] && rst=$(settle_bed "$n" "$lx" "$ly")
   for c in "${CORES[@]}"; do
-    lrs=(); ors=()
+    lrs=(); ors=(); brs=()
     for ((round = 1; round <= REPEAT; ++round)); do
       lr="n/a"; or="n/a"
       if [[ $RUN_LIGGGHTS == 1 ]]; then
@@ -209,6 +219,10 @@ for n in "${SIZES[@]}"; do
         echo "== core_bench N=$n on $c thread(s): $STEPS timed steps (round $round of $REPEAT)" >&2
         or=$(ours_rate "$n" "$c" "$round")
         [[ $or != n/a ]] || OURS_MISSING="core_bench failed at N=$n, $c thread(s)"
+      fi
+      if [[ -n $BASELINE ]]; then
+        echo "== baseline core_bench N=$n on $c thread(s): $STEPS timed steps (round $round of $REPEAT)" >&2
+        brs+=("$(ours_rate "$n" "$c" "$round" "$BASELINE" _baseline)")
       fi
       lrs+=("$lr"); ors+=("$or")
     done
@@ -221,6 +235,10 @@ for n in "${SIZES[@]}"; do
                END { if (k) printf "%.2f-%.2f", lo, hi; else print "n/a" }')
       row+=$(printf ' %12s' "$range")
     fi
+    if [[ -n $BASELINE ]]; then
+      br=$(median "${brs[@]}")
+      row+=$(printf ' %16s %8s' "$br" "$(awk -v a="$or" -v b="$br" 'BEGIN { if (a + 0 > 0 && b + 0 > 0) printf "%.3f", a / b; else print "n/a" }')")
+    fi
     rows+=("$row")
   done
 done
@@ -228,12 +246,14 @@ done
 {
   echo "# vs_liggghts $STAMP on $(hostname) ($(nproc) cores): timed $STEPS steps after $WARMUP warm-up; one-core runs pinned to CPU $PIN_CPU"
   echo "# particle-steps/s; ratio = ours / LIGGGHTS (above 1: ours is faster); cores = MPI ranks / OpenMP threads"
+  [[ -z $BASELINE ]] || echo "# baseline: $BASELINE, run right after ours in every round; ours/base = the medians' ratio"
+  header=$(printf '%8s %6s %16s %16s %8s' N cores LIGGGHTS ours ratio)
   if ((REPEAT > 1)); then
     echo "# $REPEAT rounds: the medians of each program's figures, their ratio, and the range of the rounds' ratios"
-    printf '%8s %6s %16s %16s %8s %12s\n' N cores LIGGGHTS ours ratio "round ratios"
-  else
-    printf '%8s %6s %16s %16s %8s\n' N cores LIGGGHTS ours ratio
+    header+=$(printf ' %12s' "round ratios")
   fi
+  [[ -z $BASELINE ]] || header+=$(printf ' %16s %8s' baseline ours/base)
+  echo "$header"
   printf '%s\n' "${rows[@]}"
   [[ -z $OURS_MISSING ]] || echo "# ours: not run ($OURS_MISSING)"
 } | tee "$RESULTS"

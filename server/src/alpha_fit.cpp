@@ -63,10 +63,10 @@ double student_t_two_sided_p(double t, double dof) {
   return incomplete_beta(dof / 2, 0.5, dof / (dof + t * t));
 }
 
-Expected<OriginLineFit> fit_through_origin(const std::vector<double>& x, const std::vector<double>& y,
+Result<OriginLineFit> fit_through_origin(const std::vector<double>& x, const std::vector<double>& y,
                                            double significance) {
   if (x.size() != y.size() || x.empty()) {
-    return ServiceError{ServiceError::Code::kFailedPrecondition, "sweep_id",
+    return Error{Error::Code::kFailedPrecondition, "sweep_id",
                         "no succeeded feeder job with a feed rate to fit"};
   }
   // The fits are the core's (the same numbers the jobs and benchmarks report); the
@@ -75,11 +75,11 @@ Expected<OriginLineFit> fit_through_origin(const std::vector<double>& x, const s
   if (!origin.ok()) {
     // The core names its inputs x and y; say which of the service's fields was at fault.
     if (std::all_of(x.begin(), x.end(), [](double v) { return v == 0; })) {
-      return ServiceError{ServiceError::Code::kFailedPrecondition, "params.rps",
+      return Error{Error::Code::kFailedPrecondition, "params.rps",
                           "every speed is zero; alpha needs at least one non-zero rps"};
     }
     const bool rates = origin.error().field == "y";
-    return ServiceError{ServiceError::Code::kFailedPrecondition, rates ? "feed_rate_g_s" : "params.rps",
+    return Error{Error::Code::kFailedPrecondition, rates ? "feed_rate_g_s" : "params.rps",
                         std::string(rates ? "feed rates: " : "speeds: ") + origin.error().message};
   }
   OriginLineFit fit;

@@ -17,29 +17,6 @@ std::string lower(std::string_view s) {
 
 }  // namespace
 
-// Params by name: a thin adapter over dem::jobs (dem/jobs/params_text.hpp), so that the
-// server, demctl and demrun parse `key=value` the same way.
-bool is_param(std::string_view name) { return jobs::is_param(name); }
-
-std::vector<std::string> param_names() { return jobs::param_names(); }
-
-Outcome set_param(v1::Params& params, std::string_view name, std::string_view text,
-                  std::string_view field_label) {
-  const Status s = jobs::set_param(params, name, text, field_label);
-  if (s.ok()) return {};
-  return invalid(s.error().field, s.error().message);
-}
-
-std::string param_text(const v1::Params& params, std::string_view name) { return jobs::param_text(params, name); }
-
-Expected<v1::JobKind> parse_kind(std::string_view text) {
-  auto k = jobs::parse_kind(text);
-  if (!k.ok()) return invalid(k.error().field, k.error().message);
-  return *k;
-}
-
-std::string kind_name(v1::JobKind kind) { return jobs::kind_name(kind); }
-
 std::string state_name(v1::JobState state) {
   switch (state) {
     case v1::JOB_STATE_QUEUED: return "QUEUED";
@@ -51,7 +28,7 @@ std::string state_name(v1::JobState state) {
   }
 }
 
-Expected<v1::JobState> parse_state(std::string_view text) {
+Result<v1::JobState> parse_state(std::string_view text) {
   std::string t = lower(text);
   if (t.rfind("job_state_", 0) == 0) t = t.substr(10);
   if (t == "queued") return v1::JOB_STATE_QUEUED;

@@ -45,7 +45,7 @@ std::string default_demrun() {
   return "demrun";
 }
 
-Expected<std::string> read_pem(const std::string& path, const char* flag) {
+Result<std::string> read_pem(const std::string& path, const char* flag) {
   std::ifstream in(path);
   if (!in) return invalid(flag, "cannot read " + path);
   std::stringstream ss;
@@ -93,12 +93,12 @@ class DatabaseLock {
     if (fd_ >= 0) ::close(fd_);
   }
 
-  Outcome take(const std::string& db_path) {
-    if (db_path.empty() || db_path == ":memory:") return Outcome{};
+  Status take(const std::string& db_path) {
+    if (db_path.empty() || db_path == ":memory:") return Status{};
     const std::string path = db_path + ".lock";
     fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
     if (fd_ < 0) {
-      return ServiceError{ServiceError::Code::kFailedPrecondition, "db",
+      return Error{Error::Code::kFailedPrecondition, "db",
                           "cannot open the lock file " + path + ": " + std::strerror(errno)};
     }
     if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
@@ -106,14 +106,14 @@ class DatabaseLock {
       ::close(fd_);
       fd_ = -1;
       if (err == EWOULDBLOCK) {
-        return ServiceError{ServiceError::Code::kFailedPrecondition, "db",
+        return Error{Error::Code::kFailedPrecondition, "db",
                             "another demd is serving " + db_path + " (it holds " + path +
                                 "); stop it first, or give this one its own --db"};
       }
-      return ServiceError{ServiceError::Code::kFailedPrecondition, "db",
+      return Error{Error::Code::kFailedPrecondition, "db",
                           "cannot lock " + path + ": " + std::strerror(err)};
     }
-    return Outcome{};
+    return Status{};
   }
 
  private:
@@ -140,7 +140,7 @@ bool is_loopback_listen_address(const std::string& listen) {
          d < 256;
 }
 
-Expected<TlsFiles> read_tls_files(const ServerConfig& c) {
+Result<TlsFiles> read_tls_files(const ServerConfig& c) {
   TlsFiles f;
   if (c.tls_cert.empty() != c.tls_key.empty())
     return invalid(c.tls_cert.empty() ? "tls_cert" : "tls_key", "give both --tls-cert and --tls-key");
@@ -181,7 +181,7 @@ DemServer::~DemServer() { shutdown(); }
 
 int DemServer::port() const { return impl_->port; }
 
-Expected<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config,
+Result<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config,
                                                       std::unique_ptr<JobExecutor> executor) {
   CreatedOnFailure created;  // declared first: it runs after the store has closed
   auto impl = std::make_unique<Impl>();
@@ -193,19 +193,19 @@ Expected<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config
   auto tls = read_tls_files(config);
   if (!tls.ok()) return tls.error();
   if (tls->cert.empty() && !config.plaintext) {
-    return ServiceError{ServiceError::Code::kFailedPrecondition, "tls_cert",
+    return Error{Error::Code::kFailedPrecondition, "tls_cert",
                         "no TLS certificate: give --tls-cert and --tls-key, or --plaintext to serve without TLS"};
   }
   // Without tokens every caller is admin, and without TLS tokens cross the wire in clear
   // text: neither is allowed where other machines can reach the port.
   if (!is_loopback_listen_address(config.listen)) {
     if (config.no_auth) {
-      return ServiceError{ServiceError::Code::kFailedPrecondition, "listen",
+      return Error{Error::Code::kFailedPrecondition, "listen",
                           "--no-auth (or --insecure) would make everyone who can reach " + config.listen +
                               " an admin; it is allowed only on a loopback address (127.0.0.1, [::1], localhost)"};
     }
     if (tls->cert.empty() && !config.allow_plaintext_network) {
-      return ServiceError{ServiceError::Code::kFailedPrecondition, "listen",
+      return Error{Error::Code::kFailedPrecondition, "listen",
                           "--plaintext on " + config.listen +
                               " sends tokens in clear text over the network; use TLS (--tls-cert, --tls-key), a "
                               "loopback address, or --allow-plaintext-network behind a TLS-terminating proxy"};
@@ -217,12 +217,12 @@ Expected<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config
   std::error_code ec;
   std::filesystem::create_directories(impl->config.checkpoint_dir, ec);
   if (ec) {
-    return ServiceError{ServiceError::Code::kFailedPrecondition, "checkpoint_dir",
+    return Error{Error::Code::kFailedPrecondition, "checkpoint_dir",
                         "cannot create " + impl->config.checkpoint_dir + ": " + ec.message()};
   }
   std::filesystem::create_directories(impl->config.files_dir, ec);
   if (ec) {
-    return ServiceError{ServiceError::Code::kFailedPrecondition, "files_dir",
+    return Error{Error::Code::kFailedPrecondition, "files_dir",
                         "cannot create " + impl->config.files_dir + ": " + ec.message()};
   }
   if (config.executor == "slurm") {
@@ -232,7 +232,7 @@ Expected<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config
     created.note_if_missing(impl->config.slurm.work_dir);
     std::filesystem::create_directories(impl->config.slurm.work_dir, ec);
     if (ec) {
-      return ServiceError{ServiceError::Code::kFailedPrecondition, "slurm_work_dir",
+      return Error{Error::Code::kFailedPrecondition, "slurm_work_dir",
                           "cannot create " + impl->config.slurm.work_dir + ": " + ec.message()};
     }
     impl->config.workers = impl->config.slurm_max_jobs;
@@ -241,7 +241,7 @@ Expected<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config
     return invalid("executor", "unknown executor \"" + config.executor + "\" (local or slurm)");
   }
   impl->executor = std::move(executor);
-  if (Outcome locked = impl->db_lock.take(config.db_path); !locked.ok()) return locked.error();
+  if (Status locked = impl->db_lock.take(config.db_path); !locked.ok()) return locked.error();
   auto store = Store::open(config.db_path, impl->executor->physics_version());
   if (!store.ok()) return store.error();
   impl->store = std::move(*store);
@@ -287,7 +287,7 @@ Expected<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config
   for (const int64_t id : impl->executor->kept_jobs()) {
     const auto job = impl->store->get_job(id);
     if (job.ok() && job->state() != v1::JOB_STATE_SUCCEEDED && job->state() != v1::JOB_STATE_CANCELLED) continue;
-    if (!job.ok() && job.error().code != ServiceError::Code::kNotFound) continue;
+    if (!job.ok() && job.error().code != Error::Code::kNotFound) continue;
     impl->executor->release(id);
     ++removed;
   }
@@ -315,7 +315,7 @@ Expected<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config
   builder.SetMaxSendMessageSize(kMaxSendBytes);
   impl->server = builder.BuildAndStart();
   if (!impl->server || impl->port == 0) {
-    return ServiceError{ServiceError::Code::kFailedPrecondition, "listen", "cannot listen on " + config.listen};
+    return Error{Error::Code::kFailedPrecondition, "listen", "cannot listen on " + config.listen};
   }
   created.keep();
   impl->pool->start();

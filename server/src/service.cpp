@@ -32,14 +32,14 @@ constexpr size_t kMaxEmulatorBytes = 3u << 20;  // under gRPC's 4 MiB message li
 constexpr size_t kMaxDatasetRows = 100000;
 constexpr size_t kMaxSourceLength = 1024;
 
-grpc::ServerUnaryReactor* finish(grpc::CallbackServerContext* ctx, const Outcome& o) {
+grpc::ServerUnaryReactor* finish(grpc::CallbackServerContext* ctx, const Status& o) {
   auto* r = ctx->DefaultReactor();
   r->Finish(o.ok() ? grpc::Status::OK : to_grpc(o.error()));
   return r;
 }
 
 template <class T, class Msg>
-Outcome assign(Expected<T> e, Msg& out) {
+Status assign(Result<T> e, Msg& out) {
   if (!e.ok()) return e.error();
   out = std::move(*e);
   return {};
@@ -208,11 +208,11 @@ bool over_tls(const grpc::CallbackServerContext* ctx) {
   return false;
 }
 
-ServiceError unauthenticated(std::string message) {
-  return {ServiceError::Code::kUnauthenticated, "", std::move(message)};
+Error unauthenticated(std::string message) {
+  return {Error::Code::kUnauthenticated, "", std::move(message)};
 }
-ServiceError denied(std::string field, std::string message) {
-  return {ServiceError::Code::kPermissionDenied, std::move(field), std::move(message)};
+Error denied(std::string field, std::string message) {
+  return {Error::Code::kPermissionDenied, std::move(field), std::move(message)};
 }
 
 }  // namespace
@@ -241,8 +241,8 @@ std::string wire_message(const std::string& text) {
   return out;
 }
 
-grpc::Status to_grpc(const ServiceError& e) {
-  using C = ServiceError::Code;
+grpc::Status to_grpc(const Error& e) {
+  using C = Error::Code;
   grpc::StatusCode code = grpc::StatusCode::INTERNAL;
   switch (e.code) {
     case C::kInvalidArgument: code = grpc::StatusCode::INVALID_ARGUMENT; break;
@@ -255,23 +255,14 @@ grpc::Status to_grpc(const ServiceError& e) {
     case C::kUnauthenticated: code = grpc::StatusCode::UNAUTHENTICATED; break;
     case C::kPermissionDenied: code = grpc::StatusCode::PERMISSION_DENIED; break;
     case C::kAlreadyExists: code = grpc::StatusCode::ALREADY_EXISTS; break;
+    case C::kNumericalFailure: code = grpc::StatusCode::INTERNAL; break;  // a job's own failure
+    case C::kIo: code = grpc::StatusCode::INTERNAL; break;                // the server's disk
   }
   return grpc::Status(code, wire_message(e.to_string()));
 }
 
-ServiceError from_core(const Error& e) {
-  using C = ServiceError::Code;
-  C code = C::kInternal;
-  switch (e.code) {
-    case Error::Code::kInvalidArgument: code = C::kInvalidArgument; break;
-    case Error::Code::kFailedPrecondition: code = C::kFailedPrecondition; break;
-    case Error::Code::kCancelled: code = C::kCancelled; break;
-    default: code = C::kInternal; break;
-  }
-  return {code, e.field, e.message};
-}
 
-Expected<Principal> DemServiceImpl::authorize(const grpc::CallbackServerContext* ctx, Rpc rpc) {
+Result<Principal> DemServiceImpl::authorize(const grpc::CallbackServerContext* ctx, Rpc rpc) {
   if (config_.no_auth) return Principal{kAnonymous, Role::kAdmin, 0};
   const auto& md = ctx->client_metadata();
   const auto it = md.find("authorization");
@@ -295,7 +286,7 @@ Expected<Principal> DemServiceImpl::authorize(const grpc::CallbackServerContext*
   return p;
 }
 
-Expected<std::string> DemServiceImpl::submission_owner(const std::string& requested, const Principal* who) {
+Result<std::string> DemServiceImpl::submission_owner(const std::string& requested, const Principal* who) {
   if (who == nullptr || config_.no_auth) return requested.empty() ? std::string(kAnonymous) : requested;
   if (requested.empty() || requested == who->user) return who->user;
   if (who->role == Role::kAdmin) return requested;
@@ -318,14 +309,14 @@ SubmitOptions DemServiceImpl::submit_options(int priority, const std::string& ow
   return opt;
 }
 
-Outcome DemServiceImpl::check_owner(const Principal& who, const std::string& owner, const std::string& what) {
+Status DemServiceImpl::check_owner(const Principal& who, const std::string& owner, const std::string& what) {
   if (config_.no_auth || who.role == Role::kAdmin || owner == who.user) return {};
   return denied("id", what + " belongs to " + owner + "; user " + who.user + " (" + role_name(who.role) +
                           ") may cancel only its own jobs");
 }
 
-Outcome DemServiceImpl::check_common(int priority, const std::string& owner, const std::string& tag) {
-  if (draining_) return ServiceError{ServiceError::Code::kUnavailable, "", "the server is shutting down"};
+Status DemServiceImpl::check_common(int priority, const std::string& owner, const std::string& tag) {
+  if (draining_) return Error{Error::Code::kUnavailable, "", "the server is shutting down"};
   if (priority < -kMaxPriority || priority > kMaxPriority)
     return invalid("priority", "priority must be in -100..100, got " + std::to_string(priority));
   if (owner.size() > kMaxOwnerLength || !printable(owner))
@@ -335,13 +326,13 @@ Outcome DemServiceImpl::check_common(int priority, const std::string& owner, con
   return {};
 }
 
-Expected<NewJob> DemServiceImpl::prepare(const v1::JobSpec& spec, const std::string& field_prefix) {
+Result<NewJob> DemServiceImpl::prepare(const v1::JobSpec& spec, const std::string& field_prefix) {
   if (!v1::JobKind_IsValid(spec.kind()) || spec.kind() == v1::JOB_KIND_UNSPECIFIED) {
     return invalid(field_prefix + "kind", "unknown job kind " + std::to_string(spec.kind()) +
                                               " (REPOSE, SHORT_FEEDER or LONG_FEEDER)");
   }
   auto resolved = executor_.resolve(spec);
-  if (!resolved.ok()) return from_core(resolved.error());
+  if (!resolved.ok()) return resolved.error();
   const auto& p = resolved->params();
   if (p.has_max_particles() && p.max_particles() > config_.max_particles) {
     return invalid("params.max_particles", "the job asks for " + std::to_string(p.max_particles()) +
@@ -350,7 +341,7 @@ Expected<NewJob> DemServiceImpl::prepare(const v1::JobSpec& spec, const std::str
   }
   // Bounded before the job can hold a worker: memory (particles) and compute (steps).
   auto cost = executor_.estimate_cost(*resolved);
-  if (!cost.ok()) return from_core(cost.error());
+  if (!cost.ok()) return cost.error();
   if (resolved->kind() != v1::REPOSE && cost->particles > double(config_.max_particles)) {
     char msg[256];
     std::snprintf(msg, sizeof msg,
@@ -388,7 +379,7 @@ Expected<NewJob> DemServiceImpl::prepare(const v1::JobSpec& spec, const std::str
   return job;
 }
 
-Outcome DemServiceImpl::submit_job(const v1::SubmitJobRequest& req, v1::SubmitJobResponse& resp,
+Status DemServiceImpl::submit_job(const v1::SubmitJobRequest& req, v1::SubmitJobResponse& resp,
                                    const Principal* who) {
   if (auto o = check_common(req.priority(), req.owner(), req.spec().tag()); !o.ok()) return o;
   auto owner = submission_owner(req.owner(), who);
@@ -406,7 +397,7 @@ Outcome DemServiceImpl::submit_job(const v1::SubmitJobRequest& req, v1::SubmitJo
   return {};
 }
 
-Outcome DemServiceImpl::submit_sweep(const v1::SubmitSweepRequest& req, v1::SubmitSweepResponse& resp,
+Status DemServiceImpl::submit_sweep(const v1::SubmitSweepRequest& req, v1::SubmitSweepResponse& resp,
                                      const Principal* who) {
   if (auto o = check_common(req.priority(), req.owner(), req.base().tag()); !o.ok()) return o;
   auto owner = submission_owner(req.owner(), who);
@@ -420,7 +411,7 @@ Outcome DemServiceImpl::submit_sweep(const v1::SubmitSweepRequest& req, v1::Subm
   for (auto& m : *members) {
     auto job = prepare(m.spec, "base.");
     if (!job.ok()) {
-      ServiceError e = job.error();
+      Error e = job.error();
       // Say which point was refused: the same field can be fine at other values.
       std::string where;
       for (const auto& [k, v] : m.point) where += (where.empty() ? "" : ", ") + k + "=" + v;
@@ -449,14 +440,14 @@ Outcome DemServiceImpl::submit_sweep(const v1::SubmitSweepRequest& req, v1::Subm
   return {};
 }
 
-Outcome DemServiceImpl::fit_alpha(const v1::FitAlphaRequest& req, v1::FitAlphaResponse& resp) {
+Status DemServiceImpl::fit_alpha(const v1::FitAlphaRequest& req, v1::FitAlphaResponse& resp) {
   const double significance = req.significance() == 0 ? kDefaultSignificance : req.significance();
   if (!(significance > 0 && significance < 1))
     return invalid("significance", "significance must be in (0, 1)");
   auto sweep = store_.get_sweep(req.sweep_id());
-  if (!sweep.ok()) return ServiceError{sweep.error().code, "sweep_id", sweep.error().message};
+  if (!sweep.ok()) return Error{sweep.error().code, "sweep_id", sweep.error().message};
   if (sweep->kind() != v1::SHORT_FEEDER && sweep->kind() != v1::LONG_FEEDER) {
-    return ServiceError{ServiceError::Code::kFailedPrecondition, "sweep_id",
+    return Error{Error::Code::kFailedPrecondition, "sweep_id",
                         "sweep " + std::to_string(req.sweep_id()) + " is a " + kind_name(sweep->kind()) +
                             " sweep; alpha needs a feeder sweep"};
   }
@@ -498,7 +489,7 @@ Outcome DemServiceImpl::fit_alpha(const v1::FitAlphaRequest& req, v1::FitAlphaRe
   resp.set_sweep_id(req.sweep_id());
   resp.set_skipped_jobs(skipped);
   if (groups.empty()) {
-    return ServiceError{ServiceError::Code::kFailedPrecondition, "sweep_id",
+    return Error{Error::Code::kFailedPrecondition, "sweep_id",
                         "sweep " + std::to_string(req.sweep_id()) +
                             " has no succeeded job with feed_rate_g_s yet"};
   }
@@ -527,7 +518,7 @@ Outcome DemServiceImpl::fit_alpha(const v1::FitAlphaRequest& req, v1::FitAlphaRe
 namespace {
 
 // A stored object's name (`what`: "a dataset", "an emulator"): 1..128 of [A-Za-z0-9._-].
-Outcome check_name(const std::string& name, const std::string& what) {
+Status check_name(const std::string& name, const std::string& what) {
   if (name.empty() || name.size() > kMaxDatasetName)
     return invalid("name", what + " name is 1..128 characters, got " + std::to_string(name.size()));
   for (unsigned char c : name)
@@ -538,8 +529,8 @@ Outcome check_name(const std::string& name, const std::string& what) {
 
 }  // namespace
 
-Outcome DemServiceImpl::import_dataset(const v1::ImportDatasetRequest& req, v1::Dataset& resp, const Principal* who) {
-  if (draining_) return ServiceError{ServiceError::Code::kUnavailable, "", "the server is shutting down"};
+Status DemServiceImpl::import_dataset(const v1::ImportDatasetRequest& req, v1::Dataset& resp, const Principal* who) {
+  if (draining_) return Error{Error::Code::kUnavailable, "", "the server is shutting down"};
   const std::string& name = req.name();
   if (auto o = check_name(name, "a dataset"); !o.ok()) return o;
   if (req.csv().size() > kMaxDatasetBytes)
@@ -579,8 +570,8 @@ Outcome DemServiceImpl::import_dataset(const v1::ImportDatasetRequest& req, v1::
   return {};
 }
 
-Outcome DemServiceImpl::put_emulator(const v1::PutEmulatorRequest& req, v1::Emulator& resp, const Principal* who) {
-  if (draining_) return ServiceError{ServiceError::Code::kUnavailable, "", "the server is shutting down"};
+Status DemServiceImpl::put_emulator(const v1::PutEmulatorRequest& req, v1::Emulator& resp, const Principal* who) {
+  if (draining_) return Error{Error::Code::kUnavailable, "", "the server is shutting down"};
   const std::string& name = req.name();
   if (auto o = check_name(name, "an emulator"); !o.ok()) return o;
   if (req.json().size() > kMaxEmulatorBytes)
@@ -720,7 +711,7 @@ grpc::ServerUnaryReactor* DemServiceImpl::WhoAmI(grpc::CallbackServerContext* ct
   resp->set_role(role_name(who->role));
   resp->set_tokens_required(!config_.no_auth);
   resp->set_tls(over_tls(ctx));
-  return finish(ctx, Outcome{});
+  return finish(ctx, Status{});
 }
 
 grpc::ServerUnaryReactor* DemServiceImpl::DeleteJob(grpc::CallbackServerContext* ctx,
@@ -792,7 +783,7 @@ grpc::ServerUnaryReactor* DemServiceImpl::ListJobFiles(grpc::CallbackServerConte
     *resp->add_files() = std::move(f);
   }
   resp->set_total_bytes(total);
-  return finish(ctx, Outcome{});
+  return finish(ctx, Status{});
 }
 
 grpc::ServerWriteReactor<v1::FileChunk>* DemServiceImpl::GetJobFile(grpc::CallbackServerContext* ctx,
@@ -805,7 +796,7 @@ grpc::ServerWriteReactor<v1::FileChunk>* DemServiceImpl::GetJobFile(grpc::Callba
   const auto files = job_files(job_files_dir(config_.files_dir, req->job_id()));
   const auto it = std::find_if(files.begin(), files.end(), [&](const v1::JobFile& f) { return f.name() == req->name(); });
   if (it == files.end()) {
-    return new RefusedFile(to_grpc(ServiceError{ServiceError::Code::kNotFound, "name",
+    return new RefusedFile(to_grpc(Error{Error::Code::kNotFound, "name",
                                                 "job " + std::to_string(req->job_id()) + " has no file \"" +
                                                     wire_message(req->name()) + "\" (demctl files JOB --list)"}));
   }

@@ -1,6 +1,6 @@
 #pragma once
 // The gRPC surface: validates every request first, then calls the store and the pool.
-// Errors travel as ServiceError values and become a grpc::Status only here.
+// Errors travel as dem::Error values and become a grpc::Status only here.
 #include <atomic>
 
 #include "dem/server/auth.hpp"
@@ -66,25 +66,25 @@ class DemServiceImpl final : public v1::DemService::CallbackService {
 
   // The handlers' bodies, callable without gRPC (and used by it). `who` is the caller
   // (nullptr: no authentication, the request's owner field is taken as given).
-  Outcome submit_job(const v1::SubmitJobRequest& req, v1::SubmitJobResponse& resp, const Principal* who = nullptr);
-  Outcome submit_sweep(const v1::SubmitSweepRequest& req, v1::SubmitSweepResponse& resp,
+  Status submit_job(const v1::SubmitJobRequest& req, v1::SubmitJobResponse& resp, const Principal* who = nullptr);
+  Status submit_sweep(const v1::SubmitSweepRequest& req, v1::SubmitSweepResponse& resp,
                        const Principal* who = nullptr);
-  Outcome fit_alpha(const v1::FitAlphaRequest& req, v1::FitAlphaResponse& resp);
-  Outcome import_dataset(const v1::ImportDatasetRequest& req, v1::Dataset& resp, const Principal* who = nullptr);
-  Outcome put_emulator(const v1::PutEmulatorRequest& req, v1::Emulator& resp, const Principal* who = nullptr);
+  Status fit_alpha(const v1::FitAlphaRequest& req, v1::FitAlphaResponse& resp);
+  Status import_dataset(const v1::ImportDatasetRequest& req, v1::Dataset& resp, const Principal* who = nullptr);
+  Status put_emulator(const v1::PutEmulatorRequest& req, v1::Emulator& resp, const Principal* who = nullptr);
 
   // The caller behind a call, or UNAUTHENTICATED / PERMISSION_DENIED for `rpc`. With
   // no_auth every caller is an admin named after the request's owner (or "anonymous").
-  Expected<Principal> authorize(const grpc::CallbackServerContext* ctx, Rpc rpc);
+  Result<Principal> authorize(const grpc::CallbackServerContext* ctx, Rpc rpc);
 
  private:
-  Outcome check_common(int priority, const std::string& owner, const std::string& tag);
+  Status check_common(int priority, const std::string& owner, const std::string& tag);
   // The owner a submission is stored under, or PERMISSION_DENIED.
-  Expected<std::string> submission_owner(const std::string& requested, const Principal* who);
+  Result<std::string> submission_owner(const std::string& requested, const Principal* who);
   SubmitOptions submit_options(int priority, const std::string& owner, bool rerun) const;
   // A submitter may touch only its own jobs; an admin any.
-  Outcome check_owner(const Principal& who, const std::string& owner, const std::string& what);
-  Expected<NewJob> prepare(const v1::JobSpec& spec, const std::string& field_prefix);
+  Status check_owner(const Principal& who, const std::string& owner, const std::string& what);
+  Result<NewJob> prepare(const v1::JobSpec& spec, const std::string& field_prefix);
 
   const ServerConfig& config_;
   Store& store_;
@@ -94,7 +94,6 @@ class DemServiceImpl final : public v1::DemService::CallbackService {
   std::atomic<bool> draining_{false};
 };
 
-grpc::Status to_grpc(const ServiceError& e);
-ServiceError from_core(const Error& e);
+grpc::Status to_grpc(const Error& e);
 
 }  // namespace dem::server

@@ -15,13 +15,13 @@ Db& Db::operator=(Db&& o) noexcept {
   return *this;
 }
 
-Expected<Db> Db::open(const std::string& path, int busy_timeout_ms) {
+Result<Db> Db::open(const std::string& path, int busy_timeout_ms) {
   sqlite3* raw = nullptr;
   const int flags = SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX;
   const int rc = sqlite3_open_v2(path.c_str(), &raw, flags, nullptr);
   Db db(raw);  // owns raw even on failure, as sqlite3_open_v2 asks
   if (rc != SQLITE_OK) {
-    return ServiceError{ServiceError::Code::kFailedPrecondition, "db",
+    return Error{Error::Code::kFailedPrecondition, "db",
                         "cannot open database " + path + ": " + db.last_error()};
   }
   sqlite3_busy_timeout(raw, busy_timeout_ms);
@@ -29,7 +29,7 @@ Expected<Db> Db::open(const std::string& path, int busy_timeout_ms) {
   return db;
 }
 
-Outcome Db::exec(const char* sql) {
+Status Db::exec(const char* sql) {
   char* msg = nullptr;
   if (sqlite3_exec(db_, sql, nullptr, nullptr, &msg) != SQLITE_OK) {
     std::string text = msg != nullptr ? msg : "unknown SQLite error";
@@ -115,9 +115,9 @@ Transaction::~Transaction() {
   if (began_ && !done_) (void)db_.exec("ROLLBACK");
 }
 
-Outcome Transaction::commit() {
+Status Transaction::commit() {
   if (!began_) return internal("transaction did not begin: " + db_.last_error());
-  Outcome o = db_.exec("COMMIT");
+  Status o = db_.exec("COMMIT");
   if (o.ok()) done_ = true;
   return o;
 }

@@ -9,7 +9,7 @@
 #include <string>
 #include <string_view>
 
-#include "dem/server/service_error.hpp"
+#include "dem/server/errors.hpp"
 
 namespace dem::server::sql {
 
@@ -22,10 +22,10 @@ class Db {
   Db(Db&& o) noexcept : db_(o.db_) { o.db_ = nullptr; }
   Db& operator=(Db&& o) noexcept;
 
-  static Expected<Db> open(const std::string& path, int busy_timeout_ms);
+  static Result<Db> open(const std::string& path, int busy_timeout_ms);
   sqlite3* get() const { return db_; }
   // For fixed DDL and pragmas only (no parameters, no request text).
-  Outcome exec(const char* sql);
+  Status exec(const char* sql);
   std::string last_error() const;
   int64_t last_insert_rowid() const { return sqlite3_last_insert_rowid(db_); }
   int changes() const { return sqlite3_changes(db_); }
@@ -85,7 +85,7 @@ class Transaction {
   Transaction(const Transaction&) = delete;
   Transaction& operator=(const Transaction&) = delete;
   bool began() const { return began_; }
-  Outcome commit();
+  Status commit();
 
  private:
   Db& db_;

@@ -218,7 +218,7 @@ constexpr const char* kJobColumns =
     "j.cached_from_job_id, j.replicate, j.cluster_job_id, j.physics_version";
 constexpr const char* kJobFrom = " FROM jobs j JOIN owners o ON o.id = j.owner_id";
 
-ServiceError db_error(const Stmt& st) { return internal("database: " + st.error()); }
+Error db_error(const Stmt& st) { return internal("database: " + st.error()); }
 
 std::string to_json(const google::protobuf::Message& m) {
   std::string out;
@@ -284,7 +284,7 @@ v1::Job row_to_job(const Stmt& st, const std::string& physics_version) {
   return job;
 }
 
-Outcome add_event(sql::Db& db, int64_t job_id, int64_t at, const std::string& state, int attempt,
+Status add_event(sql::Db& db, int64_t job_id, int64_t at, const std::string& state, int attempt,
                   const std::string& message) {
   Stmt st(db, "INSERT INTO job_events(job_id, at_unix_ms, state, attempt, message) VALUES (?,?,?,?,?)");
   st.bind(1, job_id).bind(2, at).bind(3, state).bind(4, attempt).bind(5, message);
@@ -293,7 +293,7 @@ Outcome add_event(sql::Db& db, int64_t job_id, int64_t at, const std::string& st
 }
 
 // The stored result of one job (scalars, optionally series, provenance).
-Expected<v1::JobResult> load_result(sql::Db& db, int64_t job_id, v1::JobKind kind, bool include_series) {
+Result<v1::JobResult> load_result(sql::Db& db, int64_t job_id, v1::JobKind kind, bool include_series) {
   v1::JobResult r;
   r.set_kind(kind);
   Stmt sc(db, "SELECT name, value, unit FROM results WHERE job_id = ? ORDER BY rowid");
@@ -351,7 +351,7 @@ Expected<v1::JobResult> load_result(sql::Db& db, int64_t job_id, v1::JobKind kin
   return r;
 }
 
-Outcome store_result(sql::Db& db, int64_t job_id, const v1::JobResult& r) {
+Status store_result(sql::Db& db, int64_t job_id, const v1::JobResult& r) {
   Stmt sc(db, "INSERT INTO results(job_id, name, value, unit) VALUES (?,?,?,?)");
   for (const auto& s : r.scalars()) {
     sc.reset();
@@ -388,7 +388,7 @@ Outcome store_result(sql::Db& db, int64_t job_id, const v1::JobResult& r) {
   return {};
 }
 
-Outcome copy_result(sql::Db& db, int64_t to, int64_t from) {
+Status copy_result(sql::Db& db, int64_t to, int64_t from) {
   Stmt a(db, "INSERT INTO results(job_id, name, value, unit) SELECT ?, name, value, unit FROM results "
              "WHERE job_id = ? ORDER BY rowid");
   a.bind(1, to).bind(2, from);
@@ -442,7 +442,7 @@ constexpr const char* kSweepSelect =
     "SELECT s.id, s.kind, o.name, s.tag, s.base_spec_json, s.axes_json, s.replicates, s.job_count, "
     "s.created_unix_ms, s.points_json FROM sweeps s JOIN owners o ON o.id = s.owner_id";
 
-Outcome fill_sweep_counts(sql::Db& db, v1::Sweep& s) {
+Status fill_sweep_counts(sql::Db& db, v1::Sweep& s) {
   Stmt st(db, "SELECT state, count(*) FROM jobs WHERE sweep_id = ? GROUP BY state");
   st.bind(1, s.id());
   int64_t terminal = 0;
@@ -466,7 +466,7 @@ int64_t now_unix_ms() {
 Store::Store(std::unique_ptr<sql::Db> db) : db_(std::move(db)) {}
 Store::~Store() = default;
 
-Expected<std::unique_ptr<Store>> Store::open(const std::string& path, std::string physics_version) {
+Result<std::unique_ptr<Store>> Store::open(const std::string& path, std::string physics_version) {
   auto db = sql::Db::open(path, kBusyTimeoutMs);
   if (!db.ok()) return db.error();
   auto dbp = std::make_unique<sql::Db>(std::move(*db));
@@ -486,7 +486,7 @@ Expected<std::unique_ptr<Store>> Store::open(const std::string& path, std::strin
     }
     if (check.failed()) complaints = check.error();
     if (!complaints.empty()) {
-      return ServiceError{ServiceError::Code::kFailedPrecondition, "db",
+      return Error{Error::Code::kFailedPrecondition, "db",
                           path + " is damaged (" + complaints.substr(0, 400) +
                               "); restore it from a backup (docs/operations.md) or start with a new file"};
     }
@@ -497,7 +497,7 @@ Expected<std::unique_ptr<Store>> Store::open(const std::string& path, std::strin
   return store;
 }
 
-Outcome Store::migrate() {
+Status Store::migrate() {
   std::lock_guard lock(mutex_);
   int64_t version = 0;
   {  // finalized before the migrations: an open statement locks the schema (DROP INDEX)
@@ -506,7 +506,7 @@ Outcome Store::migrate() {
     version = v.col_int(0);
   }
   if (version > kSchemaVersion) {
-    return ServiceError{ServiceError::Code::kFailedPrecondition, "db",
+    return Error{Error::Code::kFailedPrecondition, "db",
                         "database schema version " + std::to_string(version) +
                             " is newer than this demd understands (" + std::to_string(kSchemaVersion) + ")"};
   }
@@ -527,7 +527,7 @@ int Store::schema_version() {
   return v.step() ? static_cast<int>(v.col_int(0)) : -1;
 }
 
-Expected<int64_t> Store::owner_id(const std::string& name, int64_t now) {
+Result<int64_t> Store::owner_id(const std::string& name, int64_t now) {
   Stmt ins(*db_, "INSERT OR IGNORE INTO owners(name, created_unix_ms) VALUES (?, ?)");
   ins.bind(1, name).bind(2, now);
   if (!ins.run()) return db_error(ins);
@@ -537,7 +537,7 @@ Expected<int64_t> Store::owner_id(const std::string& name, int64_t now) {
   return sel.col_int(0);
 }
 
-Expected<SubmitOutcome> Store::submit(const std::optional<NewSweep>& sweep, const std::vector<NewJob>& jobs,
+Result<SubmitOutcome> Store::submit(const std::optional<NewSweep>& sweep, const std::vector<NewJob>& jobs,
                                       const SubmitOptions& options) {
   std::lock_guard lock(mutex_);
   const int64_t now = now_unix_ms();
@@ -671,7 +671,7 @@ Expected<SubmitOutcome> Store::submit(const std::optional<NewSweep>& sweep, cons
   return out;
 }
 
-Expected<v1::Job> Store::get_job(int64_t id) {
+Result<v1::Job> Store::get_job(int64_t id) {
   std::lock_guard lock(mutex_);
   Stmt st(*db_, std::string("SELECT ") + kJobColumns + kJobFrom + " WHERE j.id = ?");
   st.bind(1, id);
@@ -680,7 +680,7 @@ Expected<v1::Job> Store::get_job(int64_t id) {
   return not_found("id", "no job " + std::to_string(id));
 }
 
-Expected<v1::ListJobsResponse> Store::list_jobs(const v1::ListJobsRequest& req) {
+Result<v1::ListJobsResponse> Store::list_jobs(const v1::ListJobsRequest& req) {
   // The WHERE clause is assembled from fixed fragments; every value is bound.
   std::string where = " WHERE 1";
   if (req.kind() != v1::JOB_KIND_UNSPECIFIED) where += " AND j.kind = ?";
@@ -719,7 +719,7 @@ Expected<v1::ListJobsResponse> Store::list_jobs(const v1::ListJobsRequest& req) 
   return resp;
 }
 
-Expected<std::vector<v1::Job>> Store::sweep_jobs(int64_t sweep_id) {
+Result<std::vector<v1::Job>> Store::sweep_jobs(int64_t sweep_id) {
   std::lock_guard lock(mutex_);
   Stmt st(*db_, std::string("SELECT ") + kJobColumns + kJobFrom + " WHERE j.sweep_id = ? ORDER BY j.id");
   st.bind(1, sweep_id);
@@ -729,7 +729,7 @@ Expected<std::vector<v1::Job>> Store::sweep_jobs(int64_t sweep_id) {
   return jobs;
 }
 
-Expected<v1::Sweep> Store::get_sweep(int64_t id) {
+Result<v1::Sweep> Store::get_sweep(int64_t id) {
   std::lock_guard lock(mutex_);
   Stmt st(*db_, std::string(kSweepSelect) + " WHERE s.id = ?");
   st.bind(1, id);
@@ -742,7 +742,7 @@ Expected<v1::Sweep> Store::get_sweep(int64_t id) {
   return s;
 }
 
-Expected<v1::ListSweepsResponse> Store::list_sweeps(const v1::ListSweepsRequest& req) {
+Result<v1::ListSweepsResponse> Store::list_sweeps(const v1::ListSweepsRequest& req) {
   std::string where = " WHERE 1";
   if (!req.owner().empty()) where += " AND o.name = ?";
   if (req.page_token() != 0) where += " AND s.id < ?";
@@ -767,7 +767,7 @@ Expected<v1::ListSweepsResponse> Store::list_sweeps(const v1::ListSweepsRequest&
   return resp;
 }
 
-Expected<v1::GetResultsResponse> Store::results(const v1::GetResultsRequest& req) {
+Result<v1::GetResultsResponse> Store::results(const v1::GetResultsRequest& req) {
   std::lock_guard lock(mutex_);
   std::string where;
   int64_t key = 0;
@@ -812,14 +812,14 @@ Expected<v1::GetResultsResponse> Store::results(const v1::GetResultsRequest& req
   return resp;
 }
 
-Expected<int64_t> Store::count_queued() {
+Result<int64_t> Store::count_queued() {
   std::lock_guard lock(mutex_);
   Stmt st(*db_, "SELECT count(*) FROM jobs WHERE state = 'QUEUED'");
   if (!st.step()) return db_error(st);
   return st.col_int(0);
 }
 
-Expected<std::optional<ClaimedJob>> Store::claim_next() {
+Result<std::optional<ClaimedJob>> Store::claim_next() {
   std::lock_guard lock(mutex_);
   Transaction tx(*db_);
   if (!tx.began()) return internal("database busy: " + db_->last_error());
@@ -846,7 +846,7 @@ Expected<std::optional<ClaimedJob>> Store::claim_next() {
   return std::optional<ClaimedJob>(std::move(c));
 }
 
-Outcome Store::update_progress(int64_t id, int attempt, const v1::JobProgress& p) {
+Status Store::update_progress(int64_t id, int attempt, const v1::JobProgress& p) {
   std::lock_guard lock(mutex_);
   Stmt st(*db_,
           "UPDATE jobs SET progress_fraction = ?, progress_sim_time = ?, progress_sim_time_end = ?, "
@@ -858,7 +858,7 @@ Outcome Store::update_progress(int64_t id, int attempt, const v1::JobProgress& p
   return {};
 }
 
-Expected<bool> Store::finish(int64_t id, int attempt, v1::JobState state, const v1::JobError& error,
+Result<bool> Store::finish(int64_t id, int attempt, v1::JobState state, const v1::JobError& error,
                              const v1::JobResult* result, const std::string& event_message) {
   std::lock_guard lock(mutex_);
   const int64_t now = now_unix_ms();
@@ -894,26 +894,26 @@ Expected<bool> Store::finish(int64_t id, int attempt, v1::JobState state, const 
   return true;
 }
 
-Expected<bool> Store::finish_succeeded(int64_t id, int attempt, const v1::JobResult& result) {
+Result<bool> Store::finish_succeeded(int64_t id, int attempt, const v1::JobResult& result) {
   return finish(id, attempt, v1::JOB_STATE_SUCCEEDED, {}, &result, "finished");
 }
 
-Expected<bool> Store::finish_failed(int64_t id, int attempt, const v1::JobError& error) {
+Result<bool> Store::finish_failed(int64_t id, int attempt, const v1::JobError& error) {
   return finish(id, attempt, v1::JOB_STATE_FAILED, error, nullptr,
                 error.field().empty() ? error.message() : error.field() + ": " + error.message());
 }
 
-Expected<bool> Store::finish_cancelled(int64_t id, int attempt, const std::string& why) {
+Result<bool> Store::finish_cancelled(int64_t id, int attempt, const std::string& why) {
   v1::JobError e;
   e.set_message(why);
   return finish(id, attempt, v1::JOB_STATE_CANCELLED, e, nullptr, why);
 }
 
-Expected<bool> Store::requeue(int64_t id, int attempt, const std::string& why) {
+Result<bool> Store::requeue(int64_t id, int attempt, const std::string& why) {
   return finish(id, attempt, v1::JOB_STATE_QUEUED, {}, nullptr, why);
 }
 
-Expected<v1::JobState> Store::cancel(int64_t id, const std::string& why) {
+Result<v1::JobState> Store::cancel(int64_t id, const std::string& why) {
   std::lock_guard lock(mutex_);
   Transaction tx(*db_);
   if (!tx.began()) return internal("database busy: " + db_->last_error());
@@ -937,7 +937,7 @@ Expected<v1::JobState> Store::cancel(int64_t id, const std::string& why) {
   return v1::JOB_STATE_CANCELLED;
 }
 
-Expected<std::vector<RecoveredJob>> Store::recover_running(const std::string& why) {
+Result<std::vector<RecoveredJob>> Store::recover_running(const std::string& why) {
   std::lock_guard lock(mutex_);
   Transaction tx(*db_);
   if (!tx.began()) return internal("database busy: " + db_->last_error());
@@ -957,7 +957,7 @@ Expected<std::vector<RecoveredJob>> Store::recover_running(const std::string& wh
   return out;
 }
 
-Outcome Store::set_cluster_job_id(int64_t id, int attempt, const std::string& cluster_job_id) {
+Status Store::set_cluster_job_id(int64_t id, int attempt, const std::string& cluster_job_id) {
   std::lock_guard lock(mutex_);
   Transaction tx(*db_);
   if (!tx.began()) return internal("database busy: " + db_->last_error());
@@ -972,7 +972,7 @@ Outcome Store::set_cluster_job_id(int64_t id, int attempt, const std::string& cl
   return tx.commit();
 }
 
-Expected<std::string> Store::cluster_job_id(int64_t id) {
+Result<std::string> Store::cluster_job_id(int64_t id) {
   std::lock_guard lock(mutex_);
   Stmt st(*db_, "SELECT cluster_job_id FROM jobs WHERE id = ?");
   st.bind(1, id);
@@ -981,7 +981,7 @@ Expected<std::string> Store::cluster_job_id(int64_t id) {
   return not_found("id", "no job " + std::to_string(id));
 }
 
-Expected<std::string> Store::job_owner(int64_t id) {
+Result<std::string> Store::job_owner(int64_t id) {
   std::lock_guard lock(mutex_);
   Stmt st(*db_, "SELECT o.name FROM jobs j JOIN owners o ON o.id = j.owner_id WHERE j.id = ?");
   st.bind(1, id);
@@ -990,7 +990,7 @@ Expected<std::string> Store::job_owner(int64_t id) {
   return not_found("id", "no job " + std::to_string(id));
 }
 
-Outcome Store::delete_job(int64_t id, const std::string& by) {
+Status Store::delete_job(int64_t id, const std::string& by) {
   std::lock_guard lock(mutex_);
   Transaction tx(*db_);
   if (!tx.began()) return internal("database busy: " + db_->last_error());
@@ -1002,10 +1002,10 @@ Outcome Store::delete_job(int64_t id, const std::string& by) {
   }
   const std::string state = sel.col_text(0);
   if (state == "QUEUED" || state == "RUNNING")
-    return ServiceError{ServiceError::Code::kFailedPrecondition, "id",
+    return Error{Error::Code::kFailedPrecondition, "id",
                         "job " + std::to_string(id) + " is " + state + "; cancel it before deleting it"};
   if (!sel.col_null(1))
-    return ServiceError{ServiceError::Code::kFailedPrecondition, "id",
+    return Error{Error::Code::kFailedPrecondition, "id",
                         "job " + std::to_string(id) + " belongs to sweep " + std::to_string(sel.col_int(1)) +
                             "; jobs of a sweep are kept with it"};
   // Jobs answered from this one keep their copied results; only the link goes.
@@ -1022,7 +1022,7 @@ Outcome Store::delete_job(int64_t id, const std::string& by) {
   return tx.commit();
 }
 
-Expected<std::string> Store::add_token(const std::string& user, Role role, int64_t expires_unix_ms,
+Result<std::string> Store::add_token(const std::string& user, Role role, int64_t expires_unix_ms,
                                        const std::string& note) {
   // Both are printed by `token list` and in logs: nothing in them may act on a terminal.
   if (user.empty() || user.size() > 64 || !dem::text::is_printable(user))
@@ -1046,7 +1046,7 @@ Expected<std::string> Store::add_token(const std::string& user, Role role, int64
   return format_token(db_->last_insert_rowid(), secret);
 }
 
-Expected<std::vector<TokenRecord>> Store::list_tokens() {
+Result<std::vector<TokenRecord>> Store::list_tokens() {
   std::lock_guard lock(mutex_);
   Stmt st(*db_,
           "SELECT id, user, role, note, created_unix_ms, coalesce(expires_unix_ms, 0), "
@@ -1059,7 +1059,7 @@ Expected<std::vector<TokenRecord>> Store::list_tokens() {
   return out;
 }
 
-Expected<bool> Store::revoke_token(int64_t id) {
+Result<bool> Store::revoke_token(int64_t id) {
   std::lock_guard lock(mutex_);
   Stmt up(*db_, "UPDATE tokens SET revoked_unix_ms = ? WHERE id = ? AND revoked_unix_ms IS NULL");
   up.bind(1, now_unix_ms()).bind(2, id);
@@ -1067,7 +1067,7 @@ Expected<bool> Store::revoke_token(int64_t id) {
   return db_->changes() > 0;
 }
 
-Expected<int64_t> Store::count_valid_tokens() {
+Result<int64_t> Store::count_valid_tokens() {
   std::lock_guard lock(mutex_);
   Stmt st(*db_,
           "SELECT count(*) FROM tokens WHERE revoked_unix_ms IS NULL AND "
@@ -1077,7 +1077,7 @@ Expected<int64_t> Store::count_valid_tokens() {
   return st.col_int(0);
 }
 
-Expected<std::optional<Principal>> Store::verify_token(const std::string& token) {
+Result<std::optional<Principal>> Store::verify_token(const std::string& token) {
   const auto parsed = parse_token(token);
   if (!parsed) return std::optional<Principal>();
   std::lock_guard lock(mutex_);
@@ -1123,7 +1123,7 @@ v1::Dataset row_to_dataset(const Stmt& st) {
 
 }  // namespace
 
-Expected<v1::Dataset> Store::import_dataset(const NewDataset& ds) {
+Result<v1::Dataset> Store::import_dataset(const NewDataset& ds) {
   int64_t id = 0;
   {
     std::lock_guard lock(mutex_);
@@ -1133,7 +1133,7 @@ Expected<v1::Dataset> Store::import_dataset(const NewDataset& ds) {
     Stmt taken(*db_, "SELECT id FROM datasets WHERE name = ?");
     taken.bind(1, ds.name);
     if (taken.step())
-      return ServiceError{ServiceError::Code::kAlreadyExists, "name",
+      return Error{Error::Code::kAlreadyExists, "name",
                           "a dataset named \"" + ds.name + "\" exists already (id " +
                               std::to_string(taken.col_int(0)) + "); import under another name"};
     if (taken.failed()) return db_error(taken);
@@ -1164,7 +1164,7 @@ Expected<v1::Dataset> Store::import_dataset(const NewDataset& ds) {
   return get_dataset(id, "");
 }
 
-Expected<v1::Dataset> Store::get_dataset(int64_t id, const std::string& name) {
+Result<v1::Dataset> Store::get_dataset(int64_t id, const std::string& name) {
   std::lock_guard lock(mutex_);
   Stmt st(*db_, std::string(kDatasetSelect) + (name.empty() ? " WHERE d.id = ?" : " WHERE d.name = ?"));
   if (name.empty())
@@ -1197,7 +1197,7 @@ Expected<v1::Dataset> Store::get_dataset(int64_t id, const std::string& name) {
   return d;
 }
 
-Expected<v1::ListDatasetsResponse> Store::list_datasets(const v1::ListDatasetsRequest& req) {
+Result<v1::ListDatasetsResponse> Store::list_datasets(const v1::ListDatasetsRequest& req) {
   const int page = req.page_size() <= 0 ? kDefaultPageSize : std::min(req.page_size(), kMaxPageSize);
   std::lock_guard lock(mutex_);
   Stmt st(*db_, std::string(kDatasetSelect) + (req.page_token() != 0 ? " WHERE d.id < ?" : " WHERE 1") +
@@ -1240,7 +1240,7 @@ v1::Emulator row_to_emulator(const Stmt& st, const std::string& physics_version)
 
 }  // namespace
 
-Expected<v1::Emulator> Store::put_emulator(const v1::Emulator& e, bool replace_any_owner) {
+Result<v1::Emulator> Store::put_emulator(const v1::Emulator& e, bool replace_any_owner) {
   std::lock_guard lock(mutex_);
   const int64_t now = now_unix_ms();
   Transaction tx(*db_);
@@ -1251,7 +1251,7 @@ Expected<v1::Emulator> Store::put_emulator(const v1::Emulator& e, bool replace_a
     Stmt cur(*db_, "SELECT o.name FROM emulators e JOIN owners o ON o.id = e.owner_id WHERE e.name = ?");
     cur.bind(1, e.name());
     if (cur.step() && cur.col_text(0) != e.owner() && !replace_any_owner)
-      return ServiceError{ServiceError::Code::kPermissionDenied, "name",
+      return Error{Error::Code::kPermissionDenied, "name",
                           "emulator \"" + e.name() + "\" belongs to " + cur.col_text(0) +
                               ": only its owner or an admin may replace it"};
     if (cur.failed()) return db_error(cur);
@@ -1273,7 +1273,7 @@ Expected<v1::Emulator> Store::put_emulator(const v1::Emulator& e, bool replace_a
   return row_to_emulator(st, physics_version_);
 }
 
-Expected<v1::Emulator> Store::get_emulator(const std::string& name) {
+Result<v1::Emulator> Store::get_emulator(const std::string& name) {
   std::lock_guard lock(mutex_);
   Stmt st(*db_, std::string(kEmulatorSelect) + " WHERE e.name = ?");
   st.bind(1, name);
@@ -1289,7 +1289,7 @@ Expected<v1::Emulator> Store::get_emulator(const std::string& name) {
   return e;
 }
 
-Expected<v1::ListEmulatorsResponse> Store::list_emulators() {
+Result<v1::ListEmulatorsResponse> Store::list_emulators() {
   std::lock_guard lock(mutex_);
   Stmt st(*db_, std::string(kEmulatorSelect) + " ORDER BY e.name LIMIT 10000");
   v1::ListEmulatorsResponse resp;

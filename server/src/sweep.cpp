@@ -20,7 +20,7 @@ void add_replicates(SweepMember point, int replicates, uint64_t base_seed, std::
 }
 
 // An explicit list of points: each point's keys are Params fields, its values parse.
-Expected<std::vector<SweepMember>> expand_points(const v1::SubmitSweepRequest& req, int replicates, int max_jobs) {
+Result<std::vector<SweepMember>> expand_points(const v1::SubmitSweepRequest& req, int replicates, int max_jobs) {
   if (static_cast<int64_t>(req.points_size()) * replicates > max_jobs) {
     return invalid("points", "the sweep has more than " + std::to_string(max_jobs) +
                                  " jobs (the server's per-sweep limit)");
@@ -47,7 +47,7 @@ Expected<std::vector<SweepMember>> expand_points(const v1::SubmitSweepRequest& r
 
 }  // namespace
 
-Expected<std::vector<SweepMember>> expand_sweep(const v1::SubmitSweepRequest& req, int max_jobs) {
+Result<std::vector<SweepMember>> expand_sweep(const v1::SubmitSweepRequest& req, int max_jobs) {
   const int replicates = req.replicates() == 0 ? 1 : req.replicates();
   if (replicates < 0 || replicates > max_jobs) {
     return invalid("replicates", "replicates must be 1.." + std::to_string(max_jobs) + ", got " +

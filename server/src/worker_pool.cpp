@@ -54,8 +54,8 @@ void WorkerPool::publish(int64_t job_id) {
   if (job.ok()) hub_.publish(*job);
 }
 
-Expected<v1::JobState> WorkerPool::cancel(int64_t id, const std::string& why) {
-  Expected<v1::JobState> state = v1::JOB_STATE_UNSPECIFIED;
+Result<v1::JobState> WorkerPool::cancel(int64_t id, const std::string& why) {
+  Result<v1::JobState> state = v1::JOB_STATE_UNSPECIFIED;
   std::string detached_cluster_job;
   {
     std::lock_guard lock(mutex_);
@@ -207,8 +207,8 @@ void WorkerPool::run_one(const ClaimedJob& job) {
   }
   const std::string tag = "job " + std::to_string(job.id) + ": ";
   // Stores the outcome once; the caller retries it while the database refuses writes.
-  auto store_outcome = [&]() -> Expected<bool> {
-    Expected<bool> stored = false;
+  auto store_outcome = [&]() -> Result<bool> {
+    Result<bool> stored = false;
     if (result->ok()) {
       stored = store_.finish_succeeded(job.id, job.attempt, result->value());
       if (stored.ok() && *stored) {
@@ -253,7 +253,7 @@ void WorkerPool::run_one(const ClaimedJob& job) {
     }
     return stored;
   };
-  const Expected<bool> stored = store_with_retry(tag, store_outcome);
+  const Result<bool> stored = store_with_retry(tag, store_outcome);
   if (!stored.ok()) {
     log_line(tag + "outcome not stored before shutdown (" + stored.error().to_string() +
              "); the job stays RUNNING in the database and is requeued when demd starts again");
@@ -263,12 +263,12 @@ void WorkerPool::run_one(const ClaimedJob& job) {
   }
 }
 
-Expected<bool> WorkerPool::store_with_retry(const std::string& tag, const std::function<Expected<bool>()>& store) {
+Result<bool> WorkerPool::store_with_retry(const std::string& tag, const std::function<Result<bool>()>& store) {
   auto backoff = std::chrono::milliseconds(250);
   auto last_log = std::chrono::steady_clock::time_point{};
   int failures = 0;
   for (;;) {
-    Expected<bool> stored = store();
+    Result<bool> stored = store();
     if (stored.ok()) {
       if (failures > 0) log_line(tag + "outcome stored after " + std::to_string(failures) + " failed tries");
       return stored;

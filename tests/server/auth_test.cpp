@@ -282,6 +282,23 @@ class AuthTest : public ::testing::Test {
         v1::ListEmulatorsResponse r;
         return stub_->ListEmulators(&ctx, v1::ListEmulatorsRequest{}, &r).error_code();
       }
+      case Rpc::kListJobFiles: {
+        v1::ListJobFilesRequest req;
+        req.set_job_id(sue_done_job_);
+        v1::ListJobFilesResponse r;
+        return stub_->ListJobFiles(&ctx, req, &r).error_code();
+      }
+      case Rpc::kGetJobFile: {  // the fixture wrote no snapshots: allowed, it is NOT_FOUND
+        v1::GetJobFileRequest req;
+        req.set_job_id(sue_done_job_);
+        req.set_name("snapshots.pvd");
+        auto reader = stub_->GetJobFile(&ctx, req);
+        v1::FileChunk chunk;
+        while (reader->Read(&chunk)) {
+        }
+        const grpc::StatusCode code = reader->Finish().error_code();
+        return code == grpc::StatusCode::NOT_FOUND ? grpc::StatusCode::OK : code;
+      }
     }
     return grpc::StatusCode::UNKNOWN;
   }
@@ -368,12 +385,14 @@ TEST_F(AuthTest, EveryRoleAgainstEveryRpc) {
                                  Rpc::kListSweeps, Rpc::kWatchJob,   Rpc::kCancelJob,  Rpc::kCancelSweep,
                                  Rpc::kGetResults, Rpc::kFitAlpha,   Rpc::kWhoAmI,     Rpc::kDeleteJob,
                                  Rpc::kImportDataset, Rpc::kGetDataset, Rpc::kListDatasets,
-                                 Rpc::kPutEmulator, Rpc::kGetEmulator, Rpc::kListEmulators};
+                                 Rpc::kPutEmulator, Rpc::kGetEmulator, Rpc::kListEmulators,
+                                 Rpc::kListJobFiles, Rpc::kGetJobFile};
   // What each role may do with sue's jobs; a reader only reads, a submitter (sam) may
   // not touch sue's jobs, an admin may do anything.
   const std::set<Rpc> reads = {Rpc::kGetJob,   Rpc::kListJobs,  Rpc::kGetSweep, Rpc::kListSweeps,
                                Rpc::kWatchJob, Rpc::kGetResults, Rpc::kFitAlpha, Rpc::kWhoAmI,
-                               Rpc::kGetDataset, Rpc::kListDatasets, Rpc::kGetEmulator, Rpc::kListEmulators};
+                               Rpc::kGetDataset, Rpc::kListDatasets, Rpc::kGetEmulator, Rpc::kListEmulators,
+                               Rpc::kListJobFiles, Rpc::kGetJobFile};
   const std::set<Rpc> submits = {Rpc::kSubmitJob, Rpc::kSubmitSweep, Rpc::kImportDataset, Rpc::kPutEmulator};
   std::string revoked;
   {

@@ -29,7 +29,7 @@ TEST(ParamsText, RefusesUnknownKeysAndBadValuesNamingTheField) {
   v1::Params p;
   auto unknown = set_param(p, "no_such_param", "1", "set[0]");
   ASSERT_FALSE(unknown.ok());
-  EXPECT_EQ(unknown.error().code, ServiceError::Code::kInvalidArgument);
+  EXPECT_EQ(unknown.error().code, Error::Code::kInvalidArgument);
   EXPECT_EQ(unknown.error().field, "set[0]");
   EXPECT_NE(unknown.error().message.find("no_such_param"), std::string::npos);
   for (const char* bad : {"abc", "1.0x", "", "nan", "inf", " 1"}) {
@@ -180,7 +180,7 @@ TEST(Store, RefusesNewerSchema) {
   sqlite3_close(db);
   auto store = Store::open(path);
   ASSERT_FALSE(store.ok());
-  EXPECT_EQ(store.error().code, ServiceError::Code::kFailedPrecondition);
+  EXPECT_EQ(store.error().code, Error::Code::kFailedPrecondition);
 }
 
 TEST(Store, QueueOrderStaleFinishAndRecovery) {
@@ -298,7 +298,7 @@ TEST(Store, FullQueueRollsBackTheWholeRequest) {
   sweep.base.set_kind(v1::SHORT_FEEDER);
   auto full = store->submit(sweep, {new_job(0.3, "c"), new_job(0.4, "d")}, opt);
   ASSERT_FALSE(full.ok());
-  EXPECT_EQ(full.error().code, ServiceError::Code::kResourceExhausted);
+  EXPECT_EQ(full.error().code, Error::Code::kResourceExhausted);
   EXPECT_EQ(full.error().field, "queue");
   EXPECT_EQ(*store->count_queued(), 2);
   v1::ListSweepsRequest ls;
@@ -332,7 +332,7 @@ TEST(Store, EmulatorsArePerNameAndOwned) {
   by_bob.set_owner("bob");
   auto denied = store->put_emulator(by_bob, false);
   ASSERT_FALSE(denied.ok());
-  EXPECT_EQ(denied.error().code, ServiceError::Code::kPermissionDenied);
+  EXPECT_EQ(denied.error().code, Error::Code::kPermissionDenied);
   by_bob.set_physics_version("q");
   by_bob.set_json("{\"x\":2}");
   ASSERT_TRUE(store->put_emulator(by_bob, true).ok());  // an admin may

@@ -14,11 +14,26 @@ namespace dem {
 using Vec3 = Eigen::Vector3d;
 using Mat3 = Eigen::Matrix3d;
 
-// An error that crosses a module boundary as a value (no exceptions in hot code).
-// `field` names the offending input where there is one, so a service can answer
-// INVALID_ARGUMENT naming it.
+// An error that crosses a module boundary as a value (no exceptions in hot code): the one
+// error type of the core, the jobs, the loop and the service. `field` names the offending
+// input where there is one, so a service can answer INVALID_ARGUMENT naming it.
 struct Error {
-  enum class Code { kInvalidArgument, kFailedPrecondition, kNumericalFailure, kIo, kCancelled, kInternal };
+  enum class Code {
+    kInvalidArgument,
+    kFailedPrecondition,
+    kNumericalFailure,  // a run blew up (NaN, a runaway speed)
+    kIo,
+    kCancelled,
+    kInternal,
+    // The service's: a job, sweep or file that is not there; a quota or bound reached; a
+    // server draining; no or a wrong token; a role without the right; a name taken.
+    kNotFound,
+    kResourceExhausted,
+    kUnavailable,
+    kUnauthenticated,
+    kPermissionDenied,
+    kAlreadyExists,
+  };
   Code code = Code::kInternal;
   std::string field;    // e.g. "material.restitution"; empty when not about one input
   std::string message;  // a sentence a user understands

@@ -3,7 +3,7 @@
 // moisture), fitted by least squares, with a free-intercept test for deviation from it.
 #include <vector>
 
-#include "dem/server/service_error.hpp"
+#include "dem/server/errors.hpp"
 
 namespace dem::server {
 
@@ -20,7 +20,7 @@ struct OriginLineFit {
 };
 
 // x: screw speeds (rps), y: feed rates (g/s). FAILED_PRECONDITION without a usable point.
-Expected<OriginLineFit> fit_through_origin(const std::vector<double>& x, const std::vector<double>& y,
+Result<OriginLineFit> fit_through_origin(const std::vector<double>& x, const std::vector<double>& y,
                                            double significance);
 
 // P(|T| >= |t|) for Student's t with `dof` degrees of freedom.

@@ -6,7 +6,7 @@
 #include <string>
 
 #include "dem/server/job_executor.hpp"
-#include "dem/server/service_error.hpp"
+#include "dem/server/errors.hpp"
 #include "dem/server/slurm_executor.hpp"
 
 namespace CLI {
@@ -63,7 +63,7 @@ struct ServerConfig {
 struct TlsFiles {
   std::string cert, key, client_ca;
 };
-Expected<TlsFiles> read_tls_files(const ServerConfig& config);
+Result<TlsFiles> read_tls_files(const ServerConfig& config);
 
 // Adds demd's flags (and --config FILE, TOML/INI with the same keys) to `app`.
 void add_server_flags(CLI::App& app, ServerConfig& config);
@@ -72,7 +72,7 @@ class DemServer {
  public:
   // Opens the database, requeues jobs a crash left RUNNING, starts the workers and
   // listens. config.listen may end in ":0" to pick a free port (see port()).
-  static Expected<std::unique_ptr<DemServer>> start(const ServerConfig& config,
+  static Result<std::unique_ptr<DemServer>> start(const ServerConfig& config,
                                                     std::unique_ptr<JobExecutor> executor);
   ~DemServer();
   int port() const;

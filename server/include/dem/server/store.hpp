@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "dem/server/auth.hpp"
-#include "dem/server/service_error.hpp"
+#include "dem/server/errors.hpp"
 #include "dem/v1/service.pb.h"
 
 namespace dem::server {
@@ -93,7 +93,7 @@ class Store {
 
   // Opens (creating and migrating) the database. `physics_version`: the server's; a
   // SUCCEEDED job stored under another one is reported stale (v1::Job.stale).
-  static Expected<std::unique_ptr<Store>> open(const std::string& path, std::string physics_version = "");
+  static Result<std::unique_ptr<Store>> open(const std::string& path, std::string physics_version = "");
   ~Store();
   Store(const Store&) = delete;
   Store& operator=(const Store&) = delete;
@@ -103,71 +103,71 @@ class Store {
   // Inserts a sweep (when given) and its jobs in one transaction. A job whose spec hash
   // and physics version match a SUCCEEDED job is stored SUCCEEDED with its results
   // copied, unless options.rerun.
-  Expected<SubmitOutcome> submit(const std::optional<NewSweep>& sweep, const std::vector<NewJob>& jobs,
+  Result<SubmitOutcome> submit(const std::optional<NewSweep>& sweep, const std::vector<NewJob>& jobs,
                                  const SubmitOptions& options);
 
-  Expected<v1::Job> get_job(int64_t id);
-  Expected<v1::ListJobsResponse> list_jobs(const v1::ListJobsRequest& request);
-  Expected<std::vector<v1::Job>> sweep_jobs(int64_t sweep_id);
-  Expected<v1::Sweep> get_sweep(int64_t id);
-  Expected<v1::ListSweepsResponse> list_sweeps(const v1::ListSweepsRequest& request);
-  Expected<v1::GetResultsResponse> results(const v1::GetResultsRequest& request);
-  Expected<int64_t> count_queued();
+  Result<v1::Job> get_job(int64_t id);
+  Result<v1::ListJobsResponse> list_jobs(const v1::ListJobsRequest& request);
+  Result<std::vector<v1::Job>> sweep_jobs(int64_t sweep_id);
+  Result<v1::Sweep> get_sweep(int64_t id);
+  Result<v1::ListSweepsResponse> list_sweeps(const v1::ListSweepsRequest& request);
+  Result<v1::GetResultsResponse> results(const v1::GetResultsRequest& request);
+  Result<int64_t> count_queued();
 
   // Worker side. claim_next: the highest-priority, oldest QUEUED job becomes RUNNING.
-  Expected<std::optional<ClaimedJob>> claim_next();
-  Outcome update_progress(int64_t id, int attempt, const v1::JobProgress& progress);
+  Result<std::optional<ClaimedJob>> claim_next();
+  Status update_progress(int64_t id, int attempt, const v1::JobProgress& progress);
   // The finishers return false (and change nothing) when the job is no longer RUNNING
   // under this attempt, so a stale worker can never finish a job twice.
-  Expected<bool> finish_succeeded(int64_t id, int attempt, const v1::JobResult& result);
-  Expected<bool> finish_failed(int64_t id, int attempt, const v1::JobError& error);
-  Expected<bool> finish_cancelled(int64_t id, int attempt, const std::string& why);
-  Expected<bool> requeue(int64_t id, int attempt, const std::string& why);
+  Result<bool> finish_succeeded(int64_t id, int attempt, const v1::JobResult& result);
+  Result<bool> finish_failed(int64_t id, int attempt, const v1::JobError& error);
+  Result<bool> finish_cancelled(int64_t id, int attempt, const std::string& why);
+  Result<bool> requeue(int64_t id, int attempt, const std::string& why);
 
   // QUEUED -> CANCELLED at once. Returns the state after the call (RUNNING: the caller
   // must stop the worker).
-  Expected<v1::JobState> cancel(int64_t id, const std::string& why);
+  Result<v1::JobState> cancel(int64_t id, const std::string& why);
 
   // On start: every RUNNING job (left by a crash) goes back to QUEUED.
-  Expected<std::vector<RecoveredJob>> recover_running(const std::string& why);
+  Result<std::vector<RecoveredJob>> recover_running(const std::string& why);
 
   // The cluster (Slurm) job that runs this attempt; recorded before demd waits on it, so
   // that a restarted demd finds the job again instead of submitting it twice.
-  Outcome set_cluster_job_id(int64_t id, int attempt, const std::string& cluster_job_id);
-  Expected<std::string> cluster_job_id(int64_t id);
+  Status set_cluster_job_id(int64_t id, int attempt, const std::string& cluster_job_id);
+  Result<std::string> cluster_job_id(int64_t id);
   // Owner name of a job (for "cancel your own").
-  Expected<std::string> job_owner(int64_t id);
+  Result<std::string> job_owner(int64_t id);
   // Deletes a finished job outside any sweep with its results and events.
   // Removes a finished job and its results; its events stay (the audit log), closed by a
   // DELETED event naming `by`, and its id is never given to another job.
-  Outcome delete_job(int64_t id, const std::string& by = "");
+  Status delete_job(int64_t id, const std::string& by = "");
 
   // Datasets. import_dataset stores all rows in one transaction (ALREADY_EXISTS when the
   // name is taken); get_dataset finds by id, or by name when name is not empty.
-  Expected<v1::Dataset> import_dataset(const NewDataset& dataset);
-  Expected<v1::Dataset> get_dataset(int64_t id, const std::string& name);
-  Expected<v1::ListDatasetsResponse> list_datasets(const v1::ListDatasetsRequest& request);
+  Result<v1::Dataset> import_dataset(const NewDataset& dataset);
+  Result<v1::Dataset> get_dataset(int64_t id, const std::string& name);
+  Result<v1::ListDatasetsResponse> list_datasets(const v1::ListDatasetsRequest& request);
 
   // Emulators, one per name: put_emulator inserts or replaces (PERMISSION_DENIED when the
   // name is another owner's, unless replace_any_owner); stale = another physics version.
-  Expected<v1::Emulator> put_emulator(const v1::Emulator& emulator, bool replace_any_owner);
-  Expected<v1::Emulator> get_emulator(const std::string& name);
-  Expected<v1::ListEmulatorsResponse> list_emulators();
+  Result<v1::Emulator> put_emulator(const v1::Emulator& emulator, bool replace_any_owner);
+  Result<v1::Emulator> get_emulator(const std::string& name);
+  Result<v1::ListEmulatorsResponse> list_emulators();
 
   // Tokens. add_token returns the token text, shown once; only its hash is kept.
-  Expected<std::string> add_token(const std::string& user, Role role, int64_t expires_unix_ms,
+  Result<std::string> add_token(const std::string& user, Role role, int64_t expires_unix_ms,
                                   const std::string& note);
-  Expected<std::vector<TokenRecord>> list_tokens();
-  Expected<bool> revoke_token(int64_t id);
-  Expected<int64_t> count_valid_tokens();
+  Result<std::vector<TokenRecord>> list_tokens();
+  Result<bool> revoke_token(int64_t id);
+  Result<int64_t> count_valid_tokens();
   // nullopt: not a valid, unexpired, unrevoked token.
-  Expected<std::optional<Principal>> verify_token(const std::string& token);
+  Result<std::optional<Principal>> verify_token(const std::string& token);
 
  private:
   explicit Store(std::unique_ptr<sql::Db> db);
-  Outcome migrate();
-  Expected<int64_t> owner_id(const std::string& name, int64_t now);
-  Expected<bool> finish(int64_t id, int attempt, v1::JobState state, const v1::JobError& error,
+  Status migrate();
+  Result<int64_t> owner_id(const std::string& name, int64_t now);
+  Result<bool> finish(int64_t id, int attempt, v1::JobState state, const v1::JobError& error,
                         const v1::JobResult* result, const std::string& event_message);
 
   std::mutex mutex_;  // one connection, serialised: SQLite allows one writer anyway

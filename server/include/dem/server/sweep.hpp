@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "dem/server/service_error.hpp"
+#include "dem/server/errors.hpp"
 #include "dem/v1/service.pb.h"
 
 namespace dem::server {
@@ -20,6 +20,6 @@ struct SweepMember {
 // Validates axes or points and size (empty, unknown or repeated parameter, unparsable
 // value, both axes and points, more than max_jobs jobs: INVALID_ARGUMENT naming the
 // field) and expands.
-Expected<std::vector<SweepMember>> expand_sweep(const v1::SubmitSweepRequest& request, int max_jobs);
+Result<std::vector<SweepMember>> expand_sweep(const v1::SubmitSweepRequest& request, int max_jobs);
 
 }  // namespace dem::server

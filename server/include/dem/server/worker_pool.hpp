@@ -43,7 +43,7 @@ class WorkerPool {
   void notify();
   // Cancels a queued (at once) or running (between steps) job; the job's state after.
   // `why` goes into the job's error message and events ("cancelled by alice").
-  Expected<v1::JobState> cancel(int64_t id, const std::string& why = "cancelled by request");
+  Result<v1::JobState> cancel(int64_t id, const std::string& why = "cancelled by request");
   // Stops taking work, cancels running jobs so that they checkpoint, puts them back in the
   // queue (they resume on the next start) and joins the workers.
   void shutdown();
@@ -64,7 +64,7 @@ class WorkerPool {
   void run_one(const ClaimedJob& job);
   // Calls `store` until it succeeds or the pool stops: a finished job is never left RUNNING
   // with no worker because one write failed (disk full). Returns the last try's answer.
-  Expected<bool> store_with_retry(const std::string& tag, const std::function<Expected<bool>()>& store);
+  Result<bool> store_with_retry(const std::string& tag, const std::function<Result<bool>()>& store);
 
   Store& store_;
   JobExecutor& executor_;
