@@ -24,11 +24,6 @@ double digamma(double x) {
 // E[log(s^2 / sigma^2)] for a sample variance of nu degrees of freedom: log chi^2_nu / nu.
 double log_chi2_bias(int nu) { return digamma(0.5 * nu) + std::log(2.0 / nu); }
 
-double to_unit(const EmulatorInput& in, double v) {
-  if (in.log_scale) return (std::log10(v) - std::log10(in.lo)) / (std::log10(in.hi) - std::log10(in.lo));
-  return (v - in.lo) / (in.hi - in.lo);
-}
-
 double median(std::vector<double> v) {
   if (v.empty()) return kNan;
   std::sort(v.begin(), v.end());
@@ -48,7 +43,7 @@ Eigen::VectorXd ObservableEmulator::unit(const ParamMap& params) const {
   Eigen::VectorXd u(static_cast<int>(inputs.size()));
   for (size_t k = 0; k < inputs.size(); ++k) {
     auto it = params.find(inputs[k].param);
-    u(static_cast<int>(k)) = it == params.end() ? 0.0 : to_unit(inputs[k], it->second);
+    u(static_cast<int>(k)) = it == params.end() ? 0.0 : inputs[k].to_unit(it->second);
   }
   return u;
 }

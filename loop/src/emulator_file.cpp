@@ -11,14 +11,6 @@ namespace {
 constexpr std::uint32_t kPrimes[] = {2, 3, 5, 7, 11, 13, 17, 19, 23, 29};
 constexpr const char* kFormat = "dem-emulator/1";
 
-double from_unit(const EmulatorInput& in, double u) {
-  if (in.log_scale) {
-    const double a = std::log10(in.lo), b = std::log10(in.hi);
-    return std::pow(10.0, a + u * (b - a));
-  }
-  return in.lo + u * (in.hi - in.lo);
-}
-
 const std::vector<Experiment> kExperiments = {Experiment::kRepose, Experiment::kShortFeeder, Experiment::kLongFeeder};
 
 Result<Experiment> parse_experiment(const std::string& s) {
@@ -28,6 +20,19 @@ Result<Experiment> parse_experiment(const std::string& s) {
 }
 
 }  // namespace
+
+double EmulatorInput::to_unit(double value) const {
+  if (log_scale) return (std::log10(value) - std::log10(lo)) / (std::log10(hi) - std::log10(lo));
+  return (value - lo) / (hi - lo);
+}
+
+double EmulatorInput::from_unit(double unit) const {
+  if (log_scale) {
+    const double a = std::log10(lo), b = std::log10(hi);
+    return std::pow(10.0, a + unit * (b - a));
+  }
+  return lo + unit * (hi - lo);
+}
 
 double emulator_base_value(const std::string& param) {
   if (param == "friction_pp") return 0.36;
@@ -101,7 +106,7 @@ std::vector<EmulatorRun> EmulatorData::design_runs(Experiment e) const {
     // point and a feeder point of the same index share every common value.
     for (size_t k = 0; k < inputs.size(); ++k) {
       if (inputs[k].feeders_only && e == Experiment::kRepose) continue;
-      params[inputs[k].param] = from_unit(inputs[k], radical_inverse(static_cast<std::uint64_t>(i), kPrimes[k]));
+      params[inputs[k].param] = inputs[k].from_unit(radical_inverse(static_cast<std::uint64_t>(i), kPrimes[k]));
     }
     for (auto seed : seeds) {
       EmulatorRun r;

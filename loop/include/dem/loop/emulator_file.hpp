@@ -26,6 +26,11 @@ struct EmulatorInput {
   std::string unit;
   bool feeders_only = false;  // rps: a repose job has no screw
   std::string description;
+
+  // The input's place in its range, 0..1 (on log10 for a log input), and back: the
+  // design's coordinates and the emulator's.
+  double to_unit(double value) const;
+  double from_unit(double unit) const;
 };
 
 // The inputs of the committed emulator: adhesion (log, 1e-8..3e-5 N at the reference
