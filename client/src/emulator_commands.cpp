@@ -21,9 +21,9 @@ namespace {
 
 constexpr int kMaxSweepPoints = 500;
 
-// Notes that make a finished run's numbers no measurement (docs/loop.md): a feeder that
-// never reached a steady state or discharged nothing (arched), a heap that never settled
-// or that is not the tester's heap (the pour stopped before it overflowed its table).
+// A finished run whose numbers are no measurement (docs/loop.md) says why in
+// JobResult.not_a_measurement. Results stored before that field existed (the same physics
+// version, so still valid) say it only in their notes, which begin with one of these.
 constexpr const char* kMissingDataNotes[] = {"NOT AT STEADY STATE", "NOT A MEASUREMENT", "no steady state detected",
                                              "nothing was discharged", "the heap did not reach the settling threshold"};
 
@@ -146,6 +146,11 @@ Status fill_run(Connection& c, loop::EmulatorRun& run, const v1::Job& job) {
   run.physics_version = result.provenance().physics_version();
   run.code_version = result.provenance().code_version();
   run.wall_s = result.provenance().wall_seconds();
+  if (!result.not_a_measurement().empty()) {
+    run.state = "failed";
+    run.error = result.not_a_measurement();
+    return Status::Ok();
+  }
   for (const auto& note : result.provenance().notes())
     for (const char* flag : kMissingDataNotes)
       if (note.find(flag) != std::string::npos) {

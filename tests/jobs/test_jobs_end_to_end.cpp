@@ -162,6 +162,12 @@ TEST(ReposeJob, TestPresetGivesAFiniteAngleAndPackingInsidePhysicalBounds) {
   EXPECT_GT(mf["heap_particles"], 20);
   EXPECT_TRUE(std::isfinite(mf["repose_angle_deg"]));
   EXPECT_GT(mf["funnel_removed_particles"], 0) << "the funnel held powder when the pour stopped";
+  // A pour cut short (a tenth of its time) has not overflowed the table: no measurement.
+  v1::JobSpec short_pour = spec;
+  short_pour.mutable_params()->set_sim_time(0.1);
+  auto cut = run(short_pour);
+  ASSERT_TRUE(cut.ok()) << cut.error().to_string();
+  EXPECT_EQ(cut->not_a_measurement().rfind("NOT A MEASUREMENT", 0), 0u) << cut->not_a_measurement();
   EXPECT_NE(mf["repose_angle_deg"], m["repose_angle_deg"]);
 }
 
@@ -373,6 +379,8 @@ TEST(ShortFeederJob, ADriftingHoldUpRunsOnWindowByWindowAndResumesBitForBit) {
   bool flagged = false;
   for (const auto& n : planned->provenance().notes()) flagged |= n.find("NOT AT STEADY STATE") != std::string::npos;
   EXPECT_TRUE(flagged);
+  // The result itself says its numbers are no measurement, not only a note.
+  EXPECT_EQ(planned->not_a_measurement().rfind("NOT AT STEADY STATE", 0), 0u) << planned->not_a_measurement();
 
   constexpr int kMaxExtra = 4;
   spec.mutable_params()->set_max_extra_windows(kMaxExtra);
@@ -389,6 +397,7 @@ TEST(ShortFeederJob, ADriftingHoldUpRunsOnWindowByWindowAndResumesBitForBit) {
   EXPECT_LT(std::abs(m["holdup_drift_fraction"]), std::abs(m0["holdup_drift_fraction"]));
   if (m["extra_windows"] < kMaxExtra) {
     EXPECT_LE(std::abs(m["holdup_drift_fraction"]), 0.05);
+    EXPECT_EQ(longer->not_a_measurement(), "") << "steady at last: a measurement";
   }
   // The windows measured are the last ones, after the planned start-up and the added windows.
   const double start_up = resolved->params().transient_revolutions() / (0.8 * 33);

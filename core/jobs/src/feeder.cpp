@@ -468,7 +468,7 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
   std::vector<analysis::FeedWindow> window_list;
   const double total = ms.empty() ? 0.0 : ms.back();
   if (samples.size() < 3 || total <= 0) {
-    notes.push_back(total <= 0 ? "nothing was discharged: feed rate 0" : "too few samples for a feed rate");
+    mark_not_a_measurement(out, total <= 0 ? "nothing was discharged: feed rate 0" : "too few samples for a feed rate");
     x_se = std::nan("");
   } else {
     analysis::FeedRateOptions fo;
@@ -496,8 +496,8 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
       x_model = fit->slope * 1e3;
       x_se = fit->slope_std_error * 1e3;
       steady_start = ts[h];
-      notes.push_back("no steady state detected (" + fr.error().message +
-                      "); feed rate from the regression over the second half of the run (estimated)");
+      mark_not_a_measurement(out, "no steady state detected (" + fr.error().message +
+                                      "); feed rate from the regression over the second half of the run (estimated)");
     }
   }
   // Steady averages.
@@ -543,7 +543,7 @@ Result<JobOutput> run_feeder(const v1::JobSpec& spec, const RunControl& control)
   // Over the last steady_windows windows, as the run judged it when it decided to stop.
   const double drift = samples.empty() ? std::nan("") : holdup_drift_since(samples, samples.back().t - measured_span);
   if (std::isfinite(drift) && std::abs(drift) > kMaxHoldupDrift) {
-    notes.push_back("NOT AT STEADY STATE: over the feed windows the hold-up " +
+    mark_not_a_measurement(out, "NOT AT STEADY STATE: over the feed windows the hold-up " +
                     std::string(drift > 0 ? "grew" : "fell") + " at " + fmt(std::abs(drift) * 100) +
                     " % of the feed rate (mass balance: at steady state it stays put) after " +
                     std::to_string(extra_windows) + " extra feed windows (max_extra_windows " + fmt(p.max_extra_windows()) +

@@ -19,6 +19,7 @@ namespace dem::jobs::detail {
 struct JobOutput {
   v1::JobResult result;  // kind, scalars, series
   std::vector<std::string> notes;
+  std::string not_a_measurement;  // JobResult.not_a_measurement: set by mark_not_a_measurement
   double wall_seconds = 0;  // all attempts together
   double sim_time = 0;
   double particle_steps = 0;
@@ -70,6 +71,13 @@ class StepGuard {
   std::int64_t counter_ = 0;
   SnapshotWriter snapshots_;
 };
+
+// The run's numbers are no measurement: `why` goes to the notes, and the first reason to
+// JobResult.not_a_measurement.
+inline void mark_not_a_measurement(JobOutput& out, std::string why) {
+  if (out.not_a_measurement.empty()) out.not_a_measurement = why;
+  out.notes.push_back(std::move(why));
+}
 
 // Result building.
 void add_scalar(v1::JobResult& r, const std::string& name, double value, const std::string& unit);

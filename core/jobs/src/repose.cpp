@@ -434,14 +434,14 @@ Result<JobOutput> run_repose(const v1::JobSpec& spec, const RunControl& control)
   notes.push_back("pour stopped at t = " + fmt(pour_end) + " s: " + stop_reason + "; settled to kinetic energy " +
                   fmt(ke_rel) + " m g d or less on 99 % of the particles at t = " + fmt(settle_end) + " s");
   if (stop_reason != kOverflowed)
-    notes.push_back(std::string(kNotAMeasurement) + "the pour stopped because " + stop_reason +
+    mark_not_a_measurement(out, std::string(kNotAMeasurement) + "the pour stopped because " + stop_reason +
                     ", not because the heap overflowed: the tester's angle is that of a heap covering its whole table (" +
                     (stop_reason.find("funnel") != std::string::npos ? "raise funnel_height"
                      : s.rising_pour ? "pour longer (sim_time) or allow more particles (max_particles)"
                                      : "widen funnel_outlet_diameter, pour longer (sim_time) or allow more particles (max_particles)") +
                     ")");
   if (!at_rest) {
-    notes.push_back("the heap did not reach the settling threshold within settle_time_max");
+    mark_not_a_measurement(out, "the heap did not reach the settling threshold within settle_time_max");
   } else if (!(ke_rel < p.settle_kinetic_energy())) {
     notes.push_back("at rest but for its fastest 1 % (particles swinging on adhesive contacts or rattling): " +
                     fmt(ke_rel) + " m g d at the 99 % quantile");

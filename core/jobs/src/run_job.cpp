@@ -76,6 +76,7 @@ Result<v1::JobResult> run_job(const v1::JobSpec& spec, const RunControl& control
   pv.set_mean_particles(o.steps > 0 ? o.particle_steps / double(o.steps) : 0.0);
   pv.set_resumed(o.resumed);
   for (const auto& n : o.notes) pv.add_notes(n);
+  result.set_not_a_measurement(o.not_a_measurement);
   if (o.resumed) pv.add_notes("resumed from checkpoint " + control.checkpoint_path + "; wall_seconds counts every attempt");
   if (!control.checkpoint_path.empty()) {
     // The job is complete: its checkpoint has served.
