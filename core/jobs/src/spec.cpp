@@ -7,7 +7,6 @@
 #include <google/protobuf/util/json_util.h>
 
 #include <cmath>
-#include <set>
 #include <sstream>
 
 #include "dem/jobs/params_text.hpp"
