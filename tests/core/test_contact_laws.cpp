@@ -1,7 +1,7 @@
 // Contact laws against analytic results. Every expected value names its source.
 #include <cmath>
 
-#include "dem/contact/kernels.hpp"
+#include "dem/contact/law.hpp"
 #include "test_support.hpp"
 
 using namespace dem;

@@ -19,7 +19,7 @@
 #include <cmath>
 #include <optional>
 
-#include "dem/contact/kernels.hpp"
+#include "dem/contact/law.hpp"
 #include "test_support.hpp"
 
 using namespace dem;

@@ -7,7 +7,7 @@
 #include <cstring>
 #include <random>
 
-#include "dem/contact/kernels.hpp"
+#include "dem/contact/law.hpp"
 #include "dem/contact/pair_batch.hpp"
 #include "test_support.hpp"
 

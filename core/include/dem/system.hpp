@@ -29,7 +29,7 @@
 #include <vector>
 
 #include "dem/contact/pair_batch.hpp"
-#include "dem/contact/params.hpp"
+#include "dem/contact/law.hpp"
 #include "dem/pair_list.hpp"
 #include "dem/particles.hpp"
 #include "dem/random.hpp"

@@ -14,6 +14,25 @@ std::string fmt(double v) {
   return s.str();
 }
 
+// Each contact term's parameters from the spec into the class(es) of contact they fill,
+// in the registry's order (dem/contact/law.hpp).
+void apply_contact_terms(const v1::Params& p, contact::InteractionParams& pp, contact::InteractionParams& pw) {
+  const auto* refl = p.GetReflection();
+  for (const contact::ContactTerm& term : contact::contact_terms())
+    for (const contact::TermParameter& tp : term.parameters) {
+      const auto* f = v1::Params::descriptor()->FindFieldByName(tp.field);
+      std::string text;
+      contact::ParameterValue v;
+      switch (tp.kind) {
+        case contact::TermParameter::Kind::kNumber: v.number = refl->GetDouble(p, f); break;
+        case contact::TermParameter::Kind::kFlag: v.flag = refl->GetBool(p, f); break;
+        case contact::TermParameter::Kind::kChoice: text = refl->GetString(p, f); v.text = text; break;
+      }
+      if (tp.fills != contact::Fills::kWalls) tp.apply(pp, v);
+      if (tp.fills != contact::Fills::kPairs) tp.apply(pw, v);
+    }
+}
+
 }  // namespace
 
 Result<Model> make_model(const v1::Params& p) {
@@ -35,25 +54,9 @@ Result<Model> make_model(const v1::Params& p) {
                       : scaling == "volume" ? std::pow(m.coarse_grain_ratio, 3)
                                             : 1.0;
 
-  for (contact::InteractionParams* ip : {&c.pp, &c.pw}) {
-    ip->normal.stiffness = p.spring_constant();
-    ip->normal.restitution = p.restitution();
-    ip->normal.law = p.limit_force() ? contact::DashpotLaw::kClamped : contact::DashpotLaw::kUnclamped;
-    ip->tangential.stiffness_ratio = p.tangential_stiffness_ratio();
-    ip->tangential.damping_ratio = p.tangential_damping_ratio();
-    if (p.rolling_friction() > 0) {
-      ip->rolling.model = p.rolling_model() == "cdt" ? contact::RollingModel::kCdt : contact::RollingModel::kEpsd;
-      ip->rolling.friction = p.rolling_friction();
-      ip->rolling.damping_ratio = p.rolling_damping();
-    }
-    ip->bridge.volume = p.liquid_bridge_volume();
-    ip->bridge.surface_tension = p.surface_tension();
-    ip->bridge.contact_angle = p.contact_angle_deg() * kPi / 180.0;
-  }
-  c.pp.tangential.friction = p.friction_pp();
-  c.pw.tangential.friction = p.friction_pw();
-  c.pp.adhesion_force = p.adhesion_force() * m.adhesion_factor;
-  c.pw.adhesion_force = p.wall_adhesion_force() * m.adhesion_factor;
+  apply_contact_terms(p, c.pp, c.pw);
+  c.pp.adhesion_force *= m.adhesion_factor;
+  c.pw.adhesion_force *= m.adhesion_factor;
   if (c.pp.adhesion_force > 1.0 || c.pw.adhesion_force > 1.0)
     return invalid_argument("params.adhesion_scaling",
                             "scaled adhesion force " + fmt(std::max(c.pp.adhesion_force, c.pw.adhesion_force)) +

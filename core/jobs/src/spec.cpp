@@ -13,6 +13,7 @@
 #include "dem/jobs/run_job.hpp"
 #include "dem/jobs/sha256.hpp"
 
+#include "dem/contact/law.hpp"
 #include "dem/code_version.h"  // generated at build time: DEM_CODE_VERSION
 #include "dem/physics_version.hpp"
 #include "job_kinds.hpp"
@@ -28,23 +29,10 @@ using detail::check_one_of;
 using detail::is_set;
 using detail::num;
 
-// The seed's Table 1 and the model terms switched off (docs/jobs.md, "Common").
+// The seed's Table 1 for what is not a contact term; each contact term gives its own
+// defaults (dem/contact/law.hpp), with the terms beyond the seed's switched off.
 constexpr Default kCommon[] = {
     {"density", "1521"},
-    {"spring_constant", "7000"},
-    {"tangential_stiffness_ratio", "0.2857142857142857"},  // 2/7
-    {"tangential_damping_ratio", "0.2857142857142857"},  // 2/7: the normal damping ratio (core/include/dem/contact/params.hpp)
-    {"restitution", "0.1"},
-    {"friction_pp", "0.36"},
-    {"friction_pw", "0.7"},
-    {"limit_force", "true"},  // the dashpot never pulls (docs/physics.md: why)
-    {"adhesion_force", "0"},
-    {"rolling_friction", "0"},
-    {"rolling_model", "epsd"},
-    {"rolling_damping", "0.3"},
-    {"liquid_bridge_volume", "0"},
-    {"surface_tension", "0.072"},
-    {"contact_angle_deg", "0"},
     {"size_distribution", "mono"},
     {"size_spread", "0.1"},
     {"real_particle_diameter", "4.54e-05"},
@@ -77,6 +65,35 @@ const std::vector<Preset>& presets() {
   return kPresets;
 }
 
+
+// Each contact term's parameters: its default, or the value of the field it defaults to.
+void apply_contact_term_defaults(v1::Params& p) {
+  for (const contact::ContactTerm& term : contact::contact_terms())
+    for (const contact::TermParameter& tp : term.parameters) {
+      if (is_set(p, tp.field)) continue;
+      if (tp.default_from) {  // a number copied as it is (the registry's only such case)
+        p.GetReflection()->SetDouble(&p, detail::params_field(tp.field),
+                                     p.GetReflection()->GetDouble(p, detail::params_field(tp.default_from)));
+      } else {
+        (void)set_param(p, tp.field, tp.default_text);
+      }
+    }
+}
+
+// Each contact term's parameters against their declared ranges and choices.
+Status check_contact_terms(const v1::Params& p) {
+  const Checker c(p);
+  for (const contact::ContactTerm& term : contact::contact_terms())
+    for (const contact::TermParameter& tp : term.parameters) {
+      using Kind = contact::TermParameter::Kind;
+      if (tp.kind == Kind::kNumber) {
+        DEM_CHECK(c.range(tp.field, tp.lo, tp.hi, tp.open_below, tp.unit));
+      } else if (tp.kind == Kind::kChoice) {
+        DEM_CHECK(check_one_of(p, tp.field, tp.choices));
+      }
+    }
+  return Status::Ok();
+}
 
 void apply_defaults(v1::Params& p, const std::vector<Default>& defaults) {
   for (const Default& d : defaults)
@@ -125,27 +142,14 @@ Result<v1::JobSpec> resolve_spec(const v1::JobSpec& spec) {
 
   apply_defaults(p, preset->common);
   apply_defaults(p, kCommon);
-  if (!is_set(p, "wall_adhesion_force")) p.set_wall_adhesion_force(p.adhesion_force());
+  apply_contact_term_defaults(p);
   apply_defaults(p, kind_preset->values);
   apply_defaults(p, job->defaults);
 
   // --- validation: material and numerics
   const Checker c(p);
   DEM_CHECK(c.range("density", 0, 1e5, true, "kg/m^3"));
-  DEM_CHECK(c.range("spring_constant", 0, 1e9, true, "N/m"));
-  DEM_CHECK(c.range("tangential_stiffness_ratio", 0, 10, true, ""));
-  DEM_CHECK(c.range("tangential_damping_ratio", 0, 10, false, ""));
-  DEM_CHECK(c.range("restitution", 0, 1, true, ""));
-  DEM_CHECK(c.range("friction_pp", 0, 10, false, ""));
-  DEM_CHECK(c.range("friction_pw", 0, 10, false, ""));
-  DEM_CHECK(c.range("adhesion_force", 0, 1, false, "N"));
-  DEM_CHECK(c.range("wall_adhesion_force", 0, 1, false, "N"));
-  DEM_CHECK(c.range("rolling_friction", 0, 1, false, ""));
-  DEM_CHECK(check_one_of(p, "rolling_model", {"epsd", "cdt"}));
-  DEM_CHECK(c.range("rolling_damping", 0, 10, false, ""));
-  DEM_CHECK(c.range("liquid_bridge_volume", 0, 1e-6, false, "m^3"));
-  DEM_CHECK(c.range("surface_tension", 0, 1, false, "N/m"));
-  DEM_CHECK(c.range("contact_angle_deg", 0, 89.9, false, "degrees"));
+  DEM_CHECK(check_contact_terms(p));
   DEM_CHECK(c.range("particle_diameter", 0, 0.05, true, "m"));
   DEM_CHECK(check_one_of(p, "size_distribution", {"mono", "lognormal"}));
   DEM_CHECK(c.range("size_spread", 0, 0.5, false, "(sigma of ln d)"));

@@ -3,6 +3,7 @@
 // error names the field ("params.rps") and states the allowed range. Internal to dem_jobs.
 #include <cmath>
 #include <initializer_list>
+#include <span>
 #include <sstream>
 #include <string>
 
@@ -54,7 +55,7 @@ class Checker {
 
 
 // A string field that must be one of `allowed`.
-inline Status check_one_of(const v1::Params& p, const char* name, std::initializer_list<const char*> allowed) {
+inline Status check_one_of(const v1::Params& p, const char* name, std::span<const char* const> allowed) {
   const std::string v = p.GetReflection()->GetString(p, params_field(name));
   std::string list;
   for (const char* a : allowed) {
@@ -62,6 +63,9 @@ inline Status check_one_of(const v1::Params& p, const char* name, std::initializ
     list += (list.empty() ? "" : ", ") + std::string(a);
   }
   return invalid_argument(std::string("params.") + name, "is \"" + v + "\"; it must be one of " + list);
+}
+inline Status check_one_of(const v1::Params& p, const char* name, std::initializer_list<const char*> allowed) {
+  return check_one_of(p, name, std::span<const char* const>(allowed.begin(), allowed.size()));
 }
 
 }  // namespace dem::jobs::detail

@@ -4,7 +4,7 @@
 // law rounds twice, and the results must match the scalar law bit for bit.
 #include "dem/contact/pair_batch.hpp"
 
-#include "dem/contact/kernels.hpp"
+#include "dem/contact/law.hpp"
 
 #include <cstdlib>
 

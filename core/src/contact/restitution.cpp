@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "dem/contact/kernels.hpp"
+#include "dem/contact/law.hpp"
 
 namespace dem::contact {
 namespace {

@@ -10,7 +10,7 @@
 #include <new>
 #include <variant>
 
-#include "dem/contact/kernels.hpp"
+#include "dem/contact/law.hpp"
 
 namespace dem {
 
@@ -141,11 +141,12 @@ void System::force_phase() {
       bounds[std::size_t(t)] = n > 0 ? double(pairs_.row_range(t, t_count).first) / double(n) : 0.0;
     pair_split_.reset(bounds);
   }
-  // The batch kernel computes the common model only. When a batch must grow (batches
+  // The batch kernel computes the common model only (normal, tangential, adhesion). When a batch must grow (batches
   // never shrink, so no step allocates once the lists have settled), each thread sizes its
   // own, so that its pages are first touched by the core that uses them.
   constexpr bool kBatchable = kRoll == RollingModel::kNone && !kBridge && kUniform;
-  const bool batched = kBatchable && cfg_.vector_pair_kernel && contact::pair_batch_available();
+  const bool batched = kBatchable && cfg_.vector_pair_kernel && contact::pair_batch_available() &&
+                       contact::batch_law_covers(cfg_.pp);
   if (batched) {
     const std::size_t size = contact::PairBatch::capacity_for(pairs_.longest_row());
     if (pair_batches_.size() < std::size_t(t_count)) pair_batches_.resize(std::size_t(t_count));

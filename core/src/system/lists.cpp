@@ -7,7 +7,7 @@
 #include <cmath>
 #include <limits>
 
-#include "dem/contact/kernels.hpp"
+#include "dem/contact/law.hpp"
 #include "dem/storage.hpp"
 
 namespace dem {

@@ -8,7 +8,7 @@
 #include <cmath>
 #include <sstream>
 
-#include "dem/contact/kernels.hpp"
+#include "dem/contact/law.hpp"
 
 namespace dem {
 

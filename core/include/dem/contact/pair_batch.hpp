@@ -15,7 +15,7 @@
 #include <cstdlib>
 #include <memory>
 
-#include "dem/contact/params.hpp"
+#include "dem/contact/law.hpp"
 
 namespace dem::contact {
 

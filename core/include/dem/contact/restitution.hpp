@@ -29,7 +29,7 @@
 // half-step velocity, dissipates more than the continuous law: e = 0.1 came out at 0.081
 // sphere-wall and 0.067 sphere-sphere. StepDamping holds, for each step size
 // h = dt ω0, the damping ratio that gives e through the core's own integrator (its
-// kick-drift-kick step and its interval-averaged normal force, kernels.hpp), solved on
+// kick-drift-kick step and its interval-averaged normal force, terms/normal.hpp), solved on
 // the exact one-dimensional recurrence of a head-on impact and averaged over where in a
 // step the contact begins (docs/physics.md, "The contact law at the jobs' time step").
 #include <array>
