@@ -83,8 +83,11 @@ Status System::save_checkpoint(const std::string& path) const {
     w.vec(p_.radius); w.vec(p_.mass); w.vec(p_.inv_mass); w.vec(p_.inv_inertia); w.vec(p_.id);
     w.vec(x_at_build_);
     w.pod(grid_);
-    w.vec(pairs_.offsets); w.vec(pairs_.partner); w.vec(pairs_.shear); w.vec(pairs_.roll);
-    w.vec(pairs_.bridge); w.vec(pairs_.active); w.vec(pairs_.gather_slot);
+    w.vec(pairs_.offsets); w.vec(pairs_.partner);
+#define DEM_HISTORY_WRITE(T, name, life) w.vec(pairs_.name);
+    DEM_CONTACT_HISTORY(DEM_HISTORY_WRITE)
+#undef DEM_HISTORY_WRITE
+    w.vec(pairs_.active); w.vec(pairs_.gather_slot);
     w.vec(pairs_.slot_force); w.vec(pairs_.slot_torque_neg); w.vec(pairs_.rev_offsets);
     w.vec(wall_angle_); w.vec(wall_angle_at_build_);
     w.vec(wall_list_margin_); w.vec(wall_list_drift_);
@@ -137,8 +140,11 @@ Status System::load_checkpoint(const std::string& path) {
             r.pod(min_mass_) && r.pod(uniform) && r.pod(uniform_radius_) && r.pod(uniform_mass_) && r.pod(n_at_build) && r.pod(lists_valid) && r.pod(forces_valid);
   ok = ok && r.vec(p_.x) && r.vec(p_.v) && r.vec(p_.w) && r.vec(p_.f) && r.vec(p_.t) && r.vec(p_.radius) &&
        r.vec(p_.mass) && r.vec(p_.inv_mass) && r.vec(p_.inv_inertia) && r.vec(p_.id) && r.vec(x_at_build_);
-  ok = ok && r.pod(grid_) && r.vec(pairs_.offsets) && r.vec(pairs_.partner) && r.vec(pairs_.shear) &&
-       r.vec(pairs_.roll) && r.vec(pairs_.bridge) && r.vec(pairs_.active) && r.vec(pairs_.gather_slot) &&
+  ok = ok && r.pod(grid_) && r.vec(pairs_.offsets) && r.vec(pairs_.partner) &&
+#define DEM_HISTORY_READ(T, name, life) r.vec(pairs_.name) &&
+       DEM_CONTACT_HISTORY(DEM_HISTORY_READ)
+#undef DEM_HISTORY_READ
+       r.vec(pairs_.active) && r.vec(pairs_.gather_slot) &&
        r.vec(pairs_.slot_force) && r.vec(pairs_.slot_torque_neg) && r.vec(pairs_.rev_offsets);
   std::uint8_t wall_lists_stale = 1;
   ok = ok && r.vec(wall_angle_) && r.vec(wall_angle_at_build_) && r.vec(wall_list_margin_) &&

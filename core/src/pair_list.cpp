@@ -160,13 +160,11 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
   }
 
   // Carry contact history over from the previous list.
-  std::vector<Vec3>& new_shear = spare_shear_;
-  std::vector<Vec3>& new_roll = spare_roll_;
-  std::vector<std::uint8_t>& new_bridge = spare_bridge_;
+  SpareHistory& fresh = spare_history_;
   std::vector<std::uint8_t>& new_active = spare_active_;
-  assign_keeping(new_shear, m, Vec3(Vec3::Zero()));
-  assign_keeping(new_roll, m, Vec3(Vec3::Zero()));
-  assign_keeping(new_bridge, m, std::uint8_t(0));
+#define DEM_HISTORY_CLEAR(T, name, life) assign_keeping(fresh.name, m, contact::empty_history<T>());
+  DEM_CONTACT_HISTORY(DEM_HISTORY_CLEAR)
+#undef DEM_HISTORY_CLEAR
   assign_keeping(new_active, m, std::uint8_t(0));
   if (!partner.empty()) {
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 512)
@@ -177,9 +175,10 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
         const OldEntry old = find_old(offsets, partner, oi, new_to_old[new_partner[k]]);
         if (old.entry < 0) continue;
         const double sign = old.flipped ? -1.0 : 1.0;
-        new_shear[k] = sign * shear[std::size_t(old.entry)];
-        new_roll[k] = sign * roll[std::size_t(old.entry)];
-        new_bridge[k] = bridge[std::size_t(old.entry)];
+#define DEM_HISTORY_CARRY(T, name, life) \
+  fresh.name[k] = contact::history_when_swapped(name[std::size_t(old.entry)], sign);
+        DEM_CONTACT_HISTORY(DEM_HISTORY_CARRY)
+#undef DEM_HISTORY_CARRY
         new_active[k] = active[std::size_t(old.entry)];
       }
     }
@@ -188,9 +187,9 @@ void PairList::build(const Particles& p, const CellGrid& grid, double reach, dou
   offsets.swap(new_offsets);
   longest_row_ = kUnknown;
   partner.swap(new_partner);
-  shear.swap(new_shear);
-  roll.swap(new_roll);
-  bridge.swap(new_bridge);
+#define DEM_HISTORY_SWAP(T, name, life) name.swap(fresh.name);
+  DEM_CONTACT_HISTORY(DEM_HISTORY_SWAP)
+#undef DEM_HISTORY_SWAP
   // `active` goes with the history: a contact whose history is kept is still one, and
   // ends (its history dropped) when it parts, also in the first step after a build.
   active.swap(new_active);

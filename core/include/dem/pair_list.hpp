@@ -16,6 +16,7 @@
 #include <utility>
 #include <vector>
 
+#include "dem/contact/law.hpp"
 #include "dem/particles.hpp"
 #include "dem/types.hpp"
 
@@ -93,10 +94,10 @@ class PairList {
   // Row i: entries offsets[i] .. offsets[i+1]-1, partner j > i.
   std::vector<std::uint32_t> offsets{0};
   std::vector<std::uint32_t> partner;
-  // History per entry (see contact::ContactHistoryRef).
-  std::vector<Vec3> shear;
-  std::vector<Vec3> roll;
-  std::vector<std::uint8_t> bridge;
+  // History per entry: one array per slot of contact::ContactHistoryRef (shear, roll,
+  // bridge, ...: DEM_CONTACT_HISTORY in dem/contact/law.hpp).
+#define DEM_HISTORY_ARRAY(T, name, life) std::vector<T> name;
+  DEM_CONTACT_HISTORY(DEM_HISTORY_ARRAY)
   // Per entry: `active` = 1 while the contact has force and history (kept through a build).
   std::vector<std::uint8_t> active;
   // The partner's share of a pair force when it cannot be added straight in (see above),
@@ -124,8 +125,10 @@ class PairList {
   std::vector<std::uint32_t> cell_start_, fill_;
   std::vector<std::int64_t> cell_of_;
   std::vector<std::uint32_t> spare_offsets_, spare_partner_;
-  std::vector<Vec3> spare_shear_, spare_roll_;
-  std::vector<std::uint8_t> spare_bridge_;
+  struct SpareHistory {
+    DEM_CONTACT_HISTORY(DEM_HISTORY_ARRAY)
+  } spare_history_;
+#undef DEM_HISTORY_ARRAY
   std::vector<std::uint8_t> spare_active_;
 };
 

@@ -242,9 +242,15 @@ class System {
   struct WallContactSlot {
     std::int64_t key = -1;        // (wall << 24) | element
     std::int64_t last_step = -2;  // step in which it last carried a contact
-    Vec3 shear = Vec3::Zero();
-    Vec3 roll = Vec3::Zero();
-    std::uint8_t bridge = 0;
+    // The contact's history, one member per slot (DEM_CONTACT_HISTORY, contact/law.hpp).
+#define DEM_HISTORY_MEMBER(T, name, life) T name = contact::empty_history<T>();
+    DEM_CONTACT_HISTORY(DEM_HISTORY_MEMBER)
+#undef DEM_HISTORY_MEMBER
+    contact::ContactHistoryRef history() {
+#define DEM_HISTORY_REF(T, name, life) name,
+      return {DEM_CONTACT_HISTORY(DEM_HISTORY_REF)};
+#undef DEM_HISTORY_REF
+    }
   };
   static constexpr int kWallSlots = 6;
 

@@ -75,10 +75,10 @@ std::int64_t System::wall_candidates(std::size_t w, const Shape& shape, std::siz
       WallContactSlot scratch;
       if (!slot) {
         slot = free_slot ? free_slot : (++overflow, &scratch);
+        const std::int64_t last_step = slot->last_step;
+        *slot = WallContactSlot{};
         slot->key = key;
-        slot->shear.setZero();
-        slot->roll.setZero();
-        slot->bridge = 0;
+        slot->last_step = last_step;
       }
       contact::ContactGeometry g;
       g.normal = moving ? Vec3(rot * pts[s].normal) : pts[s].normal;
@@ -98,7 +98,7 @@ std::int64_t System::wall_candidates(std::size_t w, const Shape& shape, std::siz
       g.v_rel = p_.v[i] - g.radius_i * p_.w[i].cross(g.normal) - v_wall;
       g.w_rel = p_.w[i] - omega;
       const contact::ContactForce cf = contact::evaluate_contact<kRoll, kBridge>(
-          pw, g, dt, contact::ContactHistoryRef{slot->shear, slot->roll, slot->bridge});
+          pw, g, dt, slot->history());
       if (cf.touching || slot->bridge) slot->last_step = step;
       f += cf.force;
       t += cf.torque_i;

@@ -12,6 +12,14 @@ namespace dem {
 
 using contact::RollingModel;
 
+// The history slots (DEM_CONTACT_HISTORY, contact/law.hpp) in the loops: a restrict
+// pointer to each slot's array, a contact's slots dropped as its surfaces part, and the
+// references the kernel takes.
+#define DEM_HISTORY_POINTER(T, name, life) T* __restrict name = pairs_.name.data();
+#define DEM_HISTORY_PART_AT_K(T, name, life) \
+  if constexpr (contact::HistoryLife::life == contact::HistoryLife::kContact) name[k] = contact::empty_history<T>();
+#define DEM_HISTORY_REF_AT_K(T, name, life) name[k],
+
 template <RollingModel kRoll, bool kBridge, bool kUniform>
 void System::pair_rows(std::size_t row_begin, std::size_t row_end, std::size_t own_begin, std::size_t own_end) {
   // Everything the loop reads is copied into locals and restrict pointers first. The
@@ -35,9 +43,7 @@ void System::pair_rows(std::size_t row_begin, std::size_t row_end, std::size_t o
   const std::uint32_t* __restrict offsets = pairs_.offsets.data();
   const std::uint32_t* __restrict partner = pairs_.partner.data();
   const std::uint32_t* __restrict gather_slot = pairs_.gather_slot.data();
-  Vec3* __restrict shear = pairs_.shear.data();
-  Vec3* __restrict roll = pairs_.roll.data();
-  std::uint8_t* __restrict bridge = pairs_.bridge.data();
+  DEM_CONTACT_HISTORY(DEM_HISTORY_POINTER)
   std::uint8_t* __restrict active = pairs_.active.data();
   Vec3* __restrict slot_force = pairs_.slot_force.data();
   Vec3* __restrict slot_torque_neg = pairs_.slot_torque_neg.data();
@@ -53,8 +59,7 @@ void System::pair_rows(std::size_t row_begin, std::size_t row_end, std::size_t o
   // A contact that ended drops its history, and its slot goes back to zero (a gather
   // adds every slot of the particle it completes).
   auto end_contact = [&](std::uint32_t k) {
-    shear[k].setZero();
-    roll[k].setZero();
+    DEM_CONTACT_HISTORY(DEM_HISTORY_PART_AT_K)
     active[k] = 0;
     slot_force[gather_slot[k]].setZero();
     slot_torque_neg[gather_slot[k]].setZero();
@@ -111,7 +116,7 @@ void System::pair_rows(std::size_t row_begin, std::size_t row_end, std::size_t o
         g.v_rel = v[i] - v[j] - (g.radius_i * w[i] + g.radius_j * w[j]).cross(g.normal);
       g.w_rel = w[i] - w[j];
       const contact::ContactForce cf = contact::evaluate_contact<kRoll, kBridge>(
-          pp, g, dt, contact::ContactHistoryRef{shear[k], roll[k], bridge[k]});
+          pp, g, dt, contact::ContactHistoryRef{DEM_CONTACT_HISTORY(DEM_HISTORY_REF_AT_K)});
       if (!cf.touching && !(kBridge && bridge[k])) {  // apart this step, and no bridge
         if (active[k]) end_contact(k);
         continue;
@@ -176,9 +181,7 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
   const std::uint32_t* __restrict offsets = pairs_.offsets.data();
   const std::uint32_t* __restrict partner = pairs_.partner.data();
   const std::uint32_t* __restrict gather_slot = pairs_.gather_slot.data();
-  Vec3* __restrict shear = pairs_.shear.data();
-  Vec3* __restrict roll = pairs_.roll.data();
-  std::uint8_t* __restrict bridge = pairs_.bridge.data();
+  DEM_CONTACT_HISTORY(DEM_HISTORY_POINTER)
   std::uint8_t* __restrict active = pairs_.active.data();
   Vec3* __restrict slot_force = pairs_.slot_force.data();
   Vec3* __restrict slot_torque_neg = pairs_.slot_torque_neg.data();
@@ -196,8 +199,7 @@ void System::pair_rows_batched(std::size_t row_begin, std::size_t row_end, std::
   // A contact that ended drops its history, and its slot goes back to zero (a gather
   // adds every slot of the particle it completes).
   auto end_contact = [&](std::uint32_t k) {
-    shear[k].setZero();
-    roll[k].setZero();
+    DEM_CONTACT_HISTORY(DEM_HISTORY_PART_AT_K)
     active[k] = 0;
     slot_force[gather_slot[k]].setZero();
     slot_torque_neg[gather_slot[k]].setZero();

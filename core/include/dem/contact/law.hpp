@@ -7,12 +7,14 @@
 //   5. rolling resistance (EPSD or constant torque)
 // and lists them in contact_terms(), from which the jobs take each term's spec fields,
 // defaults and ranges, and validate() and finalize() their checks. Adding a term: its
-// header in terms/ with its test, its member, registry entry and call here, its section
+// header in terms/ with its test, its member, registry entry, call (and history slot,
+// if it keeps one) here, its section
 // in docs/physics.md ("Contact terms"), and its Params field in proto/dem/v1/spec.proto
 // (tests/core/test_contact_terms.cpp holds the registry against the proto and the docs).
 // Sign conventions: `normal` points from the partner (particle j or the wall) towards
 // particle i; all forces are those on i; the partner receives −force.
 #include <cstdint>
+#include <type_traits>
 
 #include "dem/contact/term.hpp"
 #include "dem/contact/terms/adhesion.hpp"
@@ -93,20 +95,17 @@ inline constexpr TermParameter kRolling[] = {
 inline constexpr ContactTerm kTerms[] = {
     {"Normal spring-dashpot", "Hooke; damping from e at the step (Schwager & Poeschel, PRE 78 (2008) 051304)", kNormal,
      [](const P& p, const std::string& pre) { return check(p.normal, pre); },
-     [](P& p, double max_dt_fraction) { finalize(p.normal, max_dt_fraction); }, nullptr, true, nullptr},
+     [](P& p, double max_dt_fraction) { finalize(p.normal, max_dt_fraction); }, nullptr, true},
     {"Tangential spring", "Cundall & Strack, Geotechnique 29 (1979) 47", kTangential,
-     [](const P& p, const std::string& pre) { return check(p.tangential, pre); }, nullptr, nullptr, true,
-     "shear: the spring's elongation, Vec3"},
+     [](const P& p, const std::string& pre) { return check(p.tangential, pre); }, nullptr, nullptr, true},
     {"Constant adhesion", "the seed's model (a constant force while in contact)", kAdhesion,
-     [](const P& p, const std::string& pre) { return check_adhesion(p.adhesion_force, pre); }, nullptr, nullptr, true,
-     nullptr},
+     [](const P& p, const std::string& pre) { return check_adhesion(p.adhesion_force, pre); }, nullptr, nullptr, true},
     {"Liquid bridge", "Willett et al., Langmuir 16 (2000) 9396; rupture: Lian et al., JCIS 161 (1993) 138",
      kLiquidBridge, [](const P& p, const std::string& pre) { return check(p.bridge, pre); },
-     [](P& p, double) { finalize(p.bridge); }, [](const P& p) { return p.bridge.enabled(); }, false,
-     "bridge: whether a bridge exists, byte"},
+     [](P& p, double) { finalize(p.bridge); }, [](const P& p) { return p.bridge.enabled(); }, false},
     {"Rolling resistance", "Ai, Chen, Rotter & Ooi, Powder Technol. 206 (2011) 269 (models A and C)", kRolling,
      [](const P& p, const std::string& pre) { return check(p.rolling, pre); }, nullptr,
-     [](const P& p) { return p.rolling.model != RollingModel::kNone; }, false, "roll: EPSD's spring torque, Vec3"},
+     [](const P& p) { return p.rolling.model != RollingModel::kNone; }, false},
 };
 }  // namespace registry
 
@@ -136,11 +135,38 @@ inline Status validate(const InteractionParams& p, const std::string& prefix) {
 
 // --- the law ----------------------------------------------------------------------
 
-// History carried by a contact from step to step (stored by the caller, per contact).
+// The history a contact keeps from step to step: one slot per term that keeps one, declared
+// here once as X(type, name, life) and stored per contact by the pair list, the wall
+// contacts and the checkpoints, in this order. `life` says when the slot is dropped:
+// HistoryLife::kContact when the surfaces part (a term's spring state, a vector in the
+// pair's frame, negated when the pair's order swaps), kBridge when the liquid bridge
+// ruptures (a flag the loops read to keep a bridged pair alive across the gap).
+enum class HistoryLife { kContact, kBridge };
+#define DEM_CONTACT_HISTORY(X)                                                  \
+  X(Vec3, shear, kContact)         /* Tangential spring: the spring's elongation */ \
+  X(Vec3, roll, kContact)          /* Rolling resistance: EPSD's spring torque */   \
+  X(std::uint8_t, bridge, kBridge) /* Liquid bridge: 1 while a bridge exists */
+
+// A slot's value with nothing stored, and the value a pair carries when its order swaps.
+template <class T>
+inline T empty_history() {
+  if constexpr (std::is_same_v<T, Vec3>) return Vec3::Zero(); else return T(0);
+}
+inline Vec3 history_when_swapped(const Vec3& h, double sign) { return sign * h; }
+inline std::uint8_t history_when_swapped(std::uint8_t h, double) { return h; }
+
+// One contact's history, as the kernels see it (stored by the caller, per contact).
 struct ContactHistoryRef {
-  Vec3& shear;        // tangential spring elongation ξ (in the tangent plane)
-  Vec3& roll;         // EPSD elastic rolling torque M_r^k (in the tangent plane)
-  std::uint8_t& bridge;  // 1 while a liquid bridge exists
+#define DEM_HISTORY_MEMBER(T, name, life) T& name;
+  DEM_CONTACT_HISTORY(DEM_HISTORY_MEMBER)
+#undef DEM_HISTORY_MEMBER
+  // Drops the slots that live while the surfaces touch.
+  DEM_KERNEL void part() {
+#define DEM_HISTORY_PART(T, name, life) \
+  if constexpr (HistoryLife::life == HistoryLife::kContact) name = empty_history<T>();
+    DEM_CONTACT_HISTORY(DEM_HISTORY_PART)
+#undef DEM_HISTORY_PART
+  }
 };
 
 struct ContactForce {
@@ -160,8 +186,7 @@ DEM_KERNEL ContactForce evaluate_contact(const InteractionParams& p, const Conta
   const double v_n = g.v_rel.dot(n);
   if (!touching(g.overlap, v_n, dt)) {
     // Not touching: only an existing liquid bridge acts, until it ruptures at s_c.
-    h.shear.setZero();
-    h.roll.setZero();
+    h.part();
     if constexpr (kBridge) {
       const double gap = -g.overlap;
       if (h.bridge && gap < p.bridge.rupture_distance) {

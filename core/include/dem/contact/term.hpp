@@ -1,7 +1,8 @@
 #pragma once
 // What a contact term declares about itself: the job parameters it takes (with their
 // defaults and allowed ranges), how they fill its part of InteractionParams, how it checks
-// and completes that part, and where its law comes from. Each term's header
+// and completes that part, and where its law comes from (the history a term keeps per
+// contact is declared in law.hpp, DEM_CONTACT_HISTORY). Each term's header
 // (dem/contact/terms/) holds one ContactTerm next to its kernel; law.hpp lists them, and
 // the job layer, the core's validation and the docs' check all read that one list.
 #include <cmath>
@@ -76,8 +77,6 @@ struct ContactTerm {
   // runs on the scalar law.
   bool (*active)(const InteractionParams&) = nullptr;
   bool in_batch_law = false;
-  // The history the term keeps per contact (ContactHistoryRef), or null.
-  const char* history = nullptr;
 };
 
 // An error naming "<prefix>.<field>".
