@@ -13,4 +13,12 @@ const JobKindInfo* find_job_kind(v1::JobKind kind) {
   return nullptr;
 }
 
+Error unknown_job_kind() {
+  std::string names;
+  const auto& kinds = job_kinds();
+  for (std::size_t i = 0; i < kinds.size(); ++i)
+    names += (i == 0 ? "" : i + 1 == kinds.size() ? " or " : ", ") + std::string(kinds[i]->name);
+  return invalid_argument("kind", "job kind must be " + names);
+}
+
 }  // namespace dem::jobs::detail

@@ -48,5 +48,7 @@ const JobKindInfo& long_feeder_kind();   // feeder.cpp
 // Every kind, in spec.proto's order.
 const std::vector<const JobKindInfo*>& job_kinds();
 const JobKindInfo* find_job_kind(v1::JobKind kind);  // nullptr for an unknown kind
+// The error for a spec whose kind has no descriptor, naming the kinds there are.
+Error unknown_job_kind();
 
 }  // namespace dem::jobs::detail

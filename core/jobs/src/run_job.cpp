@@ -18,7 +18,7 @@ Result<CostEstimate> estimate_cost(const v1::JobSpec& resolved) {
   auto model = detail::make_model(p);
   if (!model.ok()) return model.error();
   const detail::JobKindInfo* job = detail::find_job_kind(resolved.kind());
-  if (!job) return invalid_argument("kind", "job kind must be repose, short_feeder or long_feeder");
+  if (!job) return detail::unknown_job_kind();
   CostEstimate c;
   const double sim_time = job->longest_sim_time(p);
   c.particles = job->most_particles(p);

@@ -117,7 +117,7 @@ Result<v1::JobSpec> resolve_spec(const v1::JobSpec& spec) {
   v1::JobSpec out = spec;
   const v1::JobKind kind = spec.kind();
   const detail::JobKindInfo* job = detail::find_job_kind(kind);
-  if (!job) return invalid_argument("kind", "job kind must be repose, short_feeder or long_feeder");
+  if (!job) return detail::unknown_job_kind();
   if (out.preset().empty()) out.set_preset("quick");
   const Preset* preset = nullptr;
   for (const Preset& pv : presets())
