@@ -5,25 +5,41 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <sstream>
 #include <iomanip>
 
 namespace dem::io {
 namespace {
 
-// One data array of a VTK XML file, stored in the appended section.
+// One data array of a VTK XML file, stored in the appended section. Its values are
+// streamed to the file by `write` (no copy of a snapshot is held in memory); `bytes` is
+// how many it writes.
 struct DataArray {
   std::string section;  // "PointData", "CellData", "FieldData", "Points", "Verts", "Polys"
   std::string type;     // "Float64", "Int64", "Int32"
   std::string name;
   int components = 1;
-  std::vector<char> bytes;
+  std::uint64_t bytes = 0;
+  std::function<void(std::ostream&)> write;
 };
 
 template <class T>
-void append(std::vector<char>& bytes, T value) {
-  const char* b = reinterpret_cast<const char*>(&value);
-  bytes.insert(bytes.end(), b, b + sizeof(T));
+void put(std::ostream& out, T value) {
+  out.write(reinterpret_cast<const char*>(&value), sizeof(T));
+}
+
+// An array of `count` tuples of `components` values of type T, value(k, d) giving each.
+template <class T, class Value>
+DataArray array_of(std::string section, std::string type, std::string name, int components, std::size_t count,
+                   Value value) {
+  DataArray a{std::move(section), std::move(type), std::move(name), components,
+              std::uint64_t(count) * std::uint64_t(components) * sizeof(T), {}};
+  a.write = [count, components, value](std::ostream& out) {
+    for (std::size_t k = 0; k < count; ++k)
+      for (int d = 0; d < components; ++d) put<T>(out, T(value(k, d)));
+  };
+  return a;
 }
 
 // Writes a PolyData file of `points` points, `verts` vertex cells and `polys` polygon
@@ -47,7 +63,7 @@ Status write_polydata(const std::string& path, std::size_t points, std::size_t v
       if (a.components != 1) xml << " NumberOfComponents=\"" << a.components << "\"";
       if (name == "FieldData") xml << " NumberOfTuples=\"1\"";
       xml << " format=\"appended\" offset=\"" << offset << "\"/>\n";
-      offset += sizeof(std::uint64_t) + a.bytes.size();
+      offset += sizeof(std::uint64_t) + a.bytes;
     }
     if (any) xml << (in_piece ? "  " : "") << "</" << name << ">\n";
   };
@@ -67,18 +83,15 @@ Status write_polydata(const std::string& path, std::size_t points, std::size_t v
     for (const char* name : {"FieldData", "PointData", "CellData", "Points", "Verts", "Polys"})
       for (const DataArray& a : arrays) {
         if (a.section != name) continue;
-        const std::uint64_t n = a.bytes.size();
-        out.write(reinterpret_cast<const char*>(&n), sizeof n);
-        out.write(a.bytes.data(), std::streamsize(a.bytes.size()));
+        put<std::uint64_t>(out, a.bytes);
+        a.write(out);
       }
     out << "\n</AppendedData>\n</VTKFile>\n";
   });
 }
 
 DataArray time_value(double time) {
-  DataArray a{"FieldData", "Float64", "TimeValue", 1, {}};
-  append(a.bytes, time);
-  return a;
+  return array_of<double>("FieldData", "Float64", "TimeValue", 1, 1, [time](std::size_t, int) { return time; });
 }
 
 }  // namespace
@@ -87,25 +100,19 @@ Status write_particles_vtp(const std::string& path, const Particles& p, double t
   std::vector<std::size_t> live;
   for (std::size_t i = 0; i < p.size(); ++i)
     if (p.inv_mass[i] != 0) live.push_back(i);
-  std::vector<DataArray> arrays{time_value(time),
-                                {"PointData", "Float64", "radius", 1, {}},
-                                {"PointData", "Int64", "id", 1, {}},
-                                {"PointData", "Float64", "velocity", 3, {}},
-                                {"PointData", "Float64", "angular_velocity", 3, {}},
-                                {"Points", "Float64", "", 3, {}},
-                                {"Verts", "Int64", "connectivity", 1, {}},
-                                {"Verts", "Int64", "offsets", 1, {}}};
-  std::int64_t k = 0;
-  for (std::size_t i : live) {
-    append(arrays[1].bytes, p.radius[i]);
-    append(arrays[2].bytes, std::int64_t(p.id[i]));
-    for (int d = 0; d < 3; ++d) append(arrays[3].bytes, p.v[i][d]);
-    for (int d = 0; d < 3; ++d) append(arrays[4].bytes, p.w[i][d]);
-    for (int d = 0; d < 3; ++d) append(arrays[5].bytes, p.x[i][d]);
-    append(arrays[6].bytes, k);
-    append(arrays[7].bytes, ++k);
-  }
-  return write_polydata(path, live.size(), live.size(), 0, arrays);
+  const std::size_t n = live.size();
+  const std::size_t* at = live.data();
+  std::vector<DataArray> arrays{
+      time_value(time),
+      array_of<double>("PointData", "Float64", "radius", 1, n, [&](std::size_t k, int) { return p.radius[at[k]]; }),
+      array_of<std::int64_t>("PointData", "Int64", "id", 1, n, [&](std::size_t k, int) { return p.id[at[k]]; }),
+      array_of<double>("PointData", "Float64", "velocity", 3, n, [&](std::size_t k, int d) { return p.v[at[k]][d]; }),
+      array_of<double>("PointData", "Float64", "angular_velocity", 3, n,
+                       [&](std::size_t k, int d) { return p.w[at[k]][d]; }),
+      array_of<double>("Points", "Float64", "", 3, n, [&](std::size_t k, int d) { return p.x[at[k]][d]; }),
+      array_of<std::int64_t>("Verts", "Int64", "connectivity", 1, n, [](std::size_t k, int) { return k; }),
+      array_of<std::int64_t>("Verts", "Int64", "offsets", 1, n, [](std::size_t k, int) { return k + 1; })};
+  return write_polydata(path, n, n, 0, arrays);
 }
 
 Status write_triangles_vtp(const std::string& path, const std::vector<geom::Triangle>& triangles,
@@ -113,21 +120,16 @@ Status write_triangles_vtp(const std::string& path, const std::vector<geom::Tria
   if (wall.size() != triangles.size())
     return invalid_argument("wall", "one wall index per triangle: " + std::to_string(wall.size()) + " for " +
                                         std::to_string(triangles.size()));
-  std::vector<DataArray> arrays{time_value(time),
-                                {"CellData", "Int32", "wall", 1, {}},
-                                {"Points", "Float64", "", 3, {}},
-                                {"Polys", "Int64", "connectivity", 1, {}},
-                                {"Polys", "Int64", "offsets", 1, {}}};
-  std::int64_t k = 0;
-  for (std::size_t t = 0; t < triangles.size(); ++t) {
-    append(arrays[1].bytes, wall[t]);
-    for (const Vec3& v : triangles[t]) {
-      for (int d = 0; d < 3; ++d) append(arrays[2].bytes, v[d]);
-      append(arrays[3].bytes, k++);
-    }
-    append(arrays[4].bytes, k);
-  }
-  return write_polydata(path, 3 * triangles.size(), 0, triangles.size(), arrays);
+  const std::size_t n = triangles.size();
+  std::vector<DataArray> arrays{
+      time_value(time),
+      array_of<std::int32_t>("CellData", "Int32", "wall", 1, n, [&](std::size_t t, int) { return wall[t]; }),
+      // Each triangle's three corners, one point each.
+      array_of<double>("Points", "Float64", "", 3, 3 * n,
+                       [&](std::size_t k, int d) { return triangles[k / 3][k % 3][d]; }),
+      array_of<std::int64_t>("Polys", "Int64", "connectivity", 1, 3 * n, [](std::size_t k, int) { return k; }),
+      array_of<std::int64_t>("Polys", "Int64", "offsets", 1, n, [](std::size_t t, int) { return 3 * (t + 1); })};
+  return write_polydata(path, 3 * n, 0, n, arrays);
 }
 
 std::vector<geom::Triangle> wall_body_triangles(const Wall& wall, const geom::SurfaceTiling& tiling) {
