@@ -99,6 +99,27 @@ std::vector<double> Dataset::moisture_levels() const {
   return m;
 }
 
+std::vector<RepeatedRow> repeated_rows(const Dataset& ds, double particle_density) {
+  std::vector<RepeatedRow> out;
+  for (std::size_t i = 0; i < ds.rows.size(); ++i) {
+    const Measurement& eps = ds.rows[i];
+    if (eps.observable != "porosity") continue;
+    for (std::size_t j = 0; j < ds.rows.size(); ++j) {
+      const Measurement& rho = ds.rows[j];
+      if (rho.observable != "bulk_density_kg_m3" || rho.moisture_pct != eps.moisture_pct) continue;
+      const double derived = 1.0 - rho.value / particle_density;
+      if (!(std::abs(derived - eps.value) <= kDerivedPorosityTolerance)) continue;
+      std::ostringstream why;
+      why << "row " << eps.row << ": porosity at " << eps.moisture_pct << " % is 1 - rho_b/rho_p of row " << rho.row
+          << "'s bulk density (" << rho.value << " kg/m^3, rho_p = " << particle_density
+          << "): one measurement, fitted once, as the bulk density";
+      out.push_back({static_cast<int>(i), static_cast<int>(j), why.str()});
+      break;
+    }
+  }
+  return out;
+}
+
 bool parse_number(std::string_view field, double& out) {
   const std::string t = trim(field);
   if (t.empty()) return false;

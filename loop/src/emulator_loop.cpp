@@ -204,8 +204,17 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
   const auto levels = ds.moisture_levels();
   std::vector<Row> rows;
   std::vector<RowPrediction> row_info;
+  const auto density = data.fixed_params.find("density");
+  const auto repeated =
+      repeated_rows(ds, density != data.fixed_params.end() ? density->second : kSeedParticleDensity);
   for (size_t i = 0; i < ds.rows.size(); ++i) {
     const auto& m = ds.rows[i];
+    const auto again = std::find_if(repeated.begin(), repeated.end(),
+                                    [&](const RepeatedRow& r) { return r.index == static_cast<int>(i); });
+    if (again != repeated.end()) {
+      rep.not_predicted.push_back(again->why);
+      continue;
+    }
     const Experiment e = experiment_of(m);
     const std::string& name = m.observable;
     const ObservableEmulator* oe = e == Experiment::kNone ? nullptr : em.find(e, name);

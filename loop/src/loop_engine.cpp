@@ -209,10 +209,15 @@ Status Engine::setup() {
     if (!(c.hi > c.lo) || c.base < c.lo || c.base > c.hi)
       return invalid_argument("candidate " + c.name, "needs lo < hi and base within [lo, hi]");
   std::set<Experiment> ex;
+  const auto density = opt_.fixed_params.find("density");
+  const auto repeated =
+      repeated_rows(ds_, density != opt_.fixed_params.end() ? density->second : kSeedParticleDensity);
+  for (const RepeatedRow& r : repeated) warnings_.push_back(r.why);
   for (int i = 0; i < static_cast<int>(ds_.rows.size()); ++i) {
     const auto& m = ds_.rows[i];
     const auto* info = find_observable(m.observable);
     if (!info || info->experiment == Experiment::kNone) continue;
+    if (std::any_of(repeated.begin(), repeated.end(), [&](const RepeatedRow& r) { return r.index == i; })) continue;
     rows_.push_back(i);
     if (m.observable == "feed_rate_g_s")
       ex.insert(m.feeder == "long" ? Experiment::kLongFeeder : Experiment::kShortFeeder);

@@ -49,6 +49,29 @@ TEST(Dataset, ReadsTheReferenceFileWithoutFeederColumns) {
   for (const auto& m : r->rows) EXPECT_TRUE(m.uncertainty_assumed);
 }
 
+// A porosity derived from a bulk density at the same moisture is one measurement, not two:
+// it is left out, naming the row it repeats; an independent porosity (not 1 - rho_b/rho_p
+// of the bulk density) is kept. The reference file's two porosities are derived.
+TEST(Dataset, APorosityDerivedFromABulkDensityIsOneMeasurement) {
+  const std::string text = std::string(kHeader) +
+                           "6,bulk_density_kg_m3,774,,,,lab,\n"
+                           "6,porosity,0.491,,,,lab,derived\n"     // 1 - 774/1521 = 0.4911
+                           "17,bulk_density_kg_m3,604,,,,lab,\n"
+                           "17,porosity,0.58,,,,lab,measured\n";   // 1 - 604/1521 = 0.6029
+  auto r = parse_dataset_csv(text, "t");
+  ASSERT_TRUE(r.ok()) << r.error().to_string();
+  const auto again = repeated_rows(*r);
+  ASSERT_EQ(again.size(), 1u);
+  EXPECT_EQ(again[0].index, 1);
+  EXPECT_EQ(again[0].same_as, 0);
+  EXPECT_NE(again[0].why.find("row 3"), std::string::npos) << again[0].why;
+  // At another particle density the same porosity is no longer derived.
+  EXPECT_TRUE(repeated_rows(*r, 1400).empty());
+  auto ref = load_dataset(std::string(DEM_REPO_DIR) + "/data/reference/potato_starch.csv");
+  ASSERT_TRUE(ref.ok());
+  EXPECT_EQ(repeated_rows(*ref).size(), 2u);
+}
+
 TEST(Dataset, RefusesUnknownObservable) {
   EXPECT_EQ(refused_field(std::string(kHeader) + "6,porosity,0.5,,,,,\n7,flowability,3,,,,,\n"), "row 3, column observable");
 }

@@ -139,7 +139,7 @@ TEST(Loop, ReferenceDatasetRunsWithinBudget) {
   ASSERT_TRUE(r.ok()) << r.error().to_string();
   EXPECT_LE(r->simulations, kBudget);
   EXPECT_EQ(r->not_predicted.size(), 2u);  // internal_friction_deg rows
-  EXPECT_EQ(r->predicted, 7);
+  EXPECT_EQ(r->predicted, 5);  // the two porosities are 1 - rho_b/rho_p of the bulk densities: counted once
   EXPECT_TRUE(r->added_terms.empty()) << report_text(*r);  // seven points cannot carry a term
 }
 

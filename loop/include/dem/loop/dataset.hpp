@@ -72,6 +72,20 @@ struct Dataset {
 
 // Parse and validate a whole file's text. Errors are invalid_argument with field
 // "row N, column NAME" (or "header, column NAME").
+// A row that repeats another row's information for the model: a porosity equal to
+// 1 - rho_b / rho_p of a bulk density at the same moisture (within kDerivedPorosityTolerance,
+// a three-decimal porosity's rounding and a pycnometer's spread of rho_p), which the model
+// predicts from the same heap. Fitting both would count one measurement twice (and double
+// its weight in every likelihood ratio); the porosity row is the one left out.
+struct RepeatedRow {
+  int index = 0;    // into Dataset::rows: the row left out
+  int same_as = 0;  // the row kept
+  std::string why;  // one sentence for the report
+};
+inline constexpr double kSeedParticleDensity = 1521.0;  // kg/m^3, the seed's Table 1 (the jobs' default)
+inline constexpr double kDerivedPorosityTolerance = 0.002;
+std::vector<RepeatedRow> repeated_rows(const Dataset& dataset, double particle_density = kSeedParticleDensity);
+
 Result<Dataset> parse_dataset_csv(std::string_view text, std::string name = "");
 Result<Dataset> load_dataset(const std::string& path);
 
