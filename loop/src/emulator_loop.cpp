@@ -509,6 +509,33 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
                           : " The residual is still too large for the uncertainties (chi2 " + fmt(chi2_final) + " on " +
                                 std::to_string(dof_final) + " dof): partly explained.")
       << (s.note.empty() ? "" : " The term sits " + s.note + ".");
+  } else if (dof <= 0) {
+    // As many rows as adhesions: the base model meets every row it can reach, so only a
+    // level whose adhesion sits at the emulator's bound leaves a residual, and the data
+    // can neither confirm the model nor call for a term.
+    const double log_lo = std::log10(adhesion->lo), log_hi = std::log10(adhesion->hi);
+    std::vector<std::string> bounded;
+    for (size_t i = 0; i < rep.base.levels.size(); ++i) {
+      const double a = rep.base.log10_adhesion[i];
+      if (std::isfinite(a) && (a >= log_hi - 1e-3 || a <= log_lo + 1e-3))
+        bounded.push_back(fmt(rep.base.levels[i]) + " %");
+    }
+    // A level at its bound has no adhesion left free: its rows are tested as they stand.
+    if (!bounded.empty() && chi_square_sf(chi2, n) < 0.01) {
+      rep.verdict = "unexplained";
+      c << "Unexplained: at ";
+      for (size_t i = 0; i < bounded.size(); ++i) c << (i ? ", " : "") << bounded[i];
+      c << " the measurements lie beyond what the base model reaches within the emulator's adhesion range ("
+        << fmt(adhesion->lo) << " .. " << fmt(adhesion->hi) << " N; fitted z-RMS " << fmt(rep.base.z_rms)
+        << "), and with " << n << " rows over " << used_levels
+        << " levels no term could be tested. An emulator over a wider range, or more rows per level, is needed.";
+    } else {
+      rep.verdict = "not_testable";
+      c << "Not testable: " << n << " predicted rows over " << used_levels
+        << " moisture levels leave the base model no degrees of freedom (it fits them by construction), so the "
+           "data can neither confirm it nor call for a term. More rows per level (another observable, the "
+           "feeders' alpha, replicates) are needed.";
+    }
   } else if (p_fit >= 0.01) {
     rep.verdict = "base_sufficient";
     c << "The base model suffices: its residual is consistent with the uncertainties (chi2 " << fmt(chi2) << " on "

@@ -247,6 +247,14 @@ TEST(EmulatorLoop, PreflightSaysWhenNoTermCanBeTested) {
   bool said = false;
   for (const auto& p : rep->preflight) said |= p.find("no term can be tested") != std::string::npos;
   EXPECT_TRUE(said);
+  // One row, one adhesion: met by construction, so neither "base_sufficient" nor a term.
+  EXPECT_EQ(rep->verdict, "not_testable") << rep->conclusion;
+  // A row beyond what the emulator's adhesion range reaches is a finding, not a fit.
+  Dataset beyond = ds;
+  beyond.rows[0].value = beyond.rows[0].observable == "porosity" ? 0.99 : 89.0;
+  auto far = run_emulator_loop(beyond, emulator(), o);
+  ASSERT_TRUE(far.ok());
+  EXPECT_EQ(far->verdict, "unexplained") << far->text();
   o.candidates = {"liquid_bridge_volume"};
   EXPECT_FALSE(run_emulator_loop(dataset(0.0, 1), emulator(), o).ok());
 }

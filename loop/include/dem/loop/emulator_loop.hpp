@@ -82,7 +82,8 @@ struct EmulatorLoopReport {
   double false_positive_rate = kNan;      // measured on power_datasets null datasets
   std::vector<CrossPrediction> cross;
   // "term_added" (and the residual consistent with the uncertainties), "partly_explained"
-  // (a term added, the residual still too large), "base_sufficient", "unexplained".
+  // (a term added, the residual still too large), "base_sufficient", "unexplained",
+  // "not_testable" (no more rows than adhesions: the base model fits them by construction).
   std::string verdict;
   std::string conclusion;
   double wall_s = 0;
