@@ -192,6 +192,11 @@ namespace {
 // `demctl loop DATASET --emulator NAME`: the decision on the emulator (emulator_loop.hpp).
 int run_emulator_loop_command(Connection& c, const v1::Dataset& d, const loop::Dataset& ds, const DemLoopFlags& dem,
                               const loop::RunFlags& run, const std::string& command) {
+  // Refused, not ignored: the emulator's report is text and JSON only.
+  if (!run.html.empty())
+    return std::cerr << "demctl: --html: the loop on an emulator writes --text and --json (the HTML page is the "
+                        "DEM loop's)\n",
+           kExitUsage;
   auto data = fetch_emulator(c, dem.emulator);
   if (!data.ok()) return std::cerr << "demctl: --emulator: " << data.error().to_string() << "\n", kExitJobFailed;
   auto em = loop::Emulator::fit(*data);
