@@ -344,4 +344,8 @@ void System::complete_shared_forces(std::size_t begin, std::size_t end, int team
   }
 }
 
+#undef DEM_HISTORY_POINTER
+#undef DEM_HISTORY_PART_AT_K
+#undef DEM_HISTORY_REF_AT_K
+
 }  // namespace dem
