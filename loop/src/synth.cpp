@@ -56,91 +56,92 @@ Result<SynthResult> synthesize(const SynthSpec& spec, Simulator& sim) {
   SynthResult out;
   out.dataset.name = "synth";
   nlohmann::json levels = nlohmann::json::array();
+
+  // One request for every level, so a server runs the whole design at once instead of
+  // waiting out one level before it sees the next; rows and noise draws keep level order.
+  struct Want {
+    double moisture_pct;
+    std::string obs;
+    Experiment e;
+    double rps;
+    size_t point;  // index into req.points
+  };
+  std::vector<Want> wants;
+  SimRequest req;
+  req.seeds = seeds;
+  req.stage = "synth";
+  std::vector<std::string> keys;
   for (double m : spec.moisture_pct) {
     ParamMap p = spec.fixed;
     p["adhesion_force"] = interp(spec.adhesion_moisture_pct, spec.adhesion_n, m, true);
     for (const auto& t : spec.terms) p[t.param] = interp(t.moisture_pct, t.values, m, false);
     levels.push_back({{"moisture_pct", m}, {"params", p}});
-
-    struct Want {
-      std::string obs;
-      Experiment e;
-      double rps;
-    };
-    std::vector<Want> wants;
-    for (const auto& o : spec.observables) {
-      if (o == "feed_rate_g_s") {
-        for (double n : spec.rps) wants.push_back({o, Experiment::kShortFeeder, n});
-      } else {
-        wants.push_back({o, find_observable(o)->experiment, spec.reference_rps});
-      }
-    }
-    SimRequest req;
-    req.seeds = seeds;
-    req.stage = "synth";
-    std::vector<std::string> keys;
-    for (const auto& w : wants) {
+    auto want = [&](const std::string& obs, Experiment e, double rps) {
       SimPoint pt;
-      pt.experiment = w.e;
+      pt.experiment = e;
       pt.params = p;
       pt.options = spec.options;
-      if (w.e != Experiment::kRepose) pt.params["rps"] = w.rps;
+      if (e != Experiment::kRepose) pt.params["rps"] = rps;
       const std::string k = pt.key();
-      if (std::find(keys.begin(), keys.end(), k) == keys.end()) {
+      size_t idx = std::find(keys.begin(), keys.end(), k) - keys.begin();
+      if (idx == keys.size()) {
         keys.push_back(k);
         req.points.push_back(pt);
       }
-    }
-    auto res = sim.evaluate(req);
-    if (!res.ok()) return res.error();
-    for (const auto& w : wants) {
-      SimPoint pt;
-      pt.experiment = w.e;
-      pt.params = p;
-      pt.options = spec.options;
-      if (w.e != Experiment::kRepose) pt.params["rps"] = w.rps;
-      const size_t idx = std::find(keys.begin(), keys.end(), pt.key()) - keys.begin();
-      const auto& oc = (*res)[idx];
-      if (!oc.count(w.obs)) return Error{Error::Code::kInternal, w.obs, "the simulator did not give it"};
-      double v = oc.at(w.obs).mean;
-      const double simulated = v;
-      for (const auto& d : spec.distortions) {
-        if (d.observable != w.obs) continue;
-        if (d.kind == "scale")
-          v *= d.value;
-        else if (d.kind == "offset")
-          v += d.value;
-        else if (d.kind == "speed_power")
-          v *= std::pow(w.rps / spec.reference_rps, d.value - 1);  // X ~ N becomes X ~ N^f
-        else if (d.kind == "moisture_bump") {
-          const double mid = 0.5 * (m_lo + m_hi), w6 = std::max(1e-9, (m_hi - m_lo) / 6);
-          v *= 1 + d.value * std::exp(-std::pow((m - mid) / w6, 2));
-        } else
-          return invalid_argument("distortions", "unknown kind '" + d.kind + "'");
+      wants.push_back({m, obs, e, rps, idx});
+    };
+    for (const auto& o : spec.observables) {
+      if (o == "feed_rate_g_s") {
+        for (double n : spec.rps) want(o, Experiment::kShortFeeder, n);
+      } else {
+        want(o, find_observable(o)->experiment, spec.reference_rps);
       }
-      auto nz = default_noise(w.obs);
-      if (auto it = spec.noise.find(w.obs); it != spec.noise.end()) nz = it->second;
-      const double sd = std::max(nz.first, nz.second * std::abs(v)) * spec.noise_scale;
-      // The row's uncertainty is all the noise it carries: the measurement's and that of
-      // the mean over its own runs (scaled with a distortion), so a dataset made without
-      // hidden terms is consistent with its base model.
-      const double se_raw = oc.at(w.obs).std_error;
-      const double se = std::isfinite(se_raw) ? se_raw * (simulated != 0 ? std::abs(v / simulated) : 1.0) : 0.0;
-      const double u = std::sqrt(sd * sd + se * se);
-      Measurement row;
-      row.moisture_pct = m;
-      row.observable = w.obs;
-      row.value = v + sd * z(rng);
-      const auto* info = find_observable(w.obs);
-      row.value = std::clamp(row.value, info->min_value, info->max_value);
-      row.uncertainty = u > 0 ? u : 1e-9;
-      if (w.obs == "feed_rate_g_s") {
-        row.feeder = "short";
-        row.rps = w.rps;
-      }
-      row.source = "synth";
-      out.dataset.rows.push_back(row);
     }
+  }
+  auto res = sim.evaluate(req);
+  if (!res.ok()) return res.error();
+  for (const auto& w : wants) {
+    const double m = w.moisture_pct;
+    const auto& oc = (*res)[w.point];
+    if (!oc.count(w.obs)) return Error{Error::Code::kInternal, w.obs, "the simulator did not give it"};
+    double v = oc.at(w.obs).mean;
+    const double simulated = v;
+    for (const auto& d : spec.distortions) {
+      if (d.observable != w.obs) continue;
+      if (d.kind == "scale")
+        v *= d.value;
+      else if (d.kind == "offset")
+        v += d.value;
+      else if (d.kind == "speed_power")
+        v *= std::pow(w.rps / spec.reference_rps, d.value - 1);  // X ~ N becomes X ~ N^f
+      else if (d.kind == "moisture_bump") {
+        const double mid = 0.5 * (m_lo + m_hi), w6 = std::max(1e-9, (m_hi - m_lo) / 6);
+        v *= 1 + d.value * std::exp(-std::pow((m - mid) / w6, 2));
+      } else
+        return invalid_argument("distortions", "unknown kind '" + d.kind + "'");
+    }
+    auto nz = default_noise(w.obs);
+    if (auto it = spec.noise.find(w.obs); it != spec.noise.end()) nz = it->second;
+    const double sd = std::max(nz.first, nz.second * std::abs(v)) * spec.noise_scale;
+    // The row's uncertainty is all the noise it carries: the measurement's and that of
+    // the mean over its own runs (scaled with a distortion), so a dataset made without
+    // hidden terms is consistent with its base model.
+    const double se_raw = oc.at(w.obs).std_error;
+    const double se = std::isfinite(se_raw) ? se_raw * (simulated != 0 ? std::abs(v / simulated) : 1.0) : 0.0;
+    const double u = std::sqrt(sd * sd + se * se);
+    Measurement row;
+    row.moisture_pct = m;
+    row.observable = w.obs;
+    row.value = v + sd * z(rng);
+    const auto* info = find_observable(w.obs);
+    row.value = std::clamp(row.value, info->min_value, info->max_value);
+    row.uncertainty = u > 0 ? u : 1e-9;
+    if (w.obs == "feed_rate_g_s") {
+      row.feeder = "short";
+      row.rps = w.rps;
+    }
+    row.source = "synth";
+    out.dataset.rows.push_back(row);
   }
   out.truth = {{"spec", synth_spec_to_json(spec)}, {"levels", levels}, {"simulator", sim.describe()},
                {"note", "the terms and distortions here are NOT declared in the dataset file"}};

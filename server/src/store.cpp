@@ -819,31 +819,63 @@ Result<int64_t> Store::count_queued() {
   return st.col_int(0);
 }
 
-Result<std::optional<ClaimedJob>> Store::claim_next() {
+Result<std::optional<ClaimedJob>> Store::claim_next(std::vector<int64_t>* answered) {
   std::lock_guard lock(mutex_);
   Transaction tx(*db_);
   if (!tx.began()) return internal("database busy: " + db_->last_error());
+  // Reruns and cluster-held jobs always run; any other job waits while its spec is running.
   Stmt sel(*db_,
-           "SELECT id, attempts, resolved_spec_json, cluster_job_id FROM jobs WHERE state = 'QUEUED' "
+           "SELECT id, attempts, resolved_spec_json, cluster_job_id, spec_hash, physics_version, rerun "
+           "FROM jobs q WHERE state = 'QUEUED' AND (q.rerun = 1 OR q.cluster_job_id != '' OR "
+           "q.physics_version = '' OR NOT EXISTS (SELECT 1 FROM jobs r WHERE r.spec_hash = q.spec_hash "
+           "AND r.physics_version = q.physics_version AND r.state = 'RUNNING')) "
            "ORDER BY cluster_job_id != '' DESC, priority DESC, id ASC LIMIT 1");
-  if (!sel.step()) {
-    if (sel.failed()) return db_error(sel);
-    return std::optional<ClaimedJob>();
-  }
-  ClaimedJob c;
-  c.id = sel.col_int(0);
-  c.attempt = static_cast<int>(sel.col_int(1)) + 1;
-  c.resolved = from_json<v1::JobSpec>(sel.col_text(2));
-  c.cluster_job_id = sel.col_text(3);
+  Stmt cache(*db_,
+             "SELECT id FROM jobs WHERE spec_hash = ? AND physics_version = ? AND state = 'SUCCEEDED' "
+             "AND cached_from_job_id IS NULL ORDER BY id LIMIT 1");
   const int64_t now = now_unix_ms();
-  Stmt up(*db_,
-          "UPDATE jobs SET state = 'RUNNING', attempts = ?, started_unix_ms = ?, progress_eta_s = -1 "
-          "WHERE id = ? AND state = 'QUEUED'");
-  up.bind(1, c.attempt).bind(2, now).bind(3, c.id);
-  if (!up.run()) return db_error(up);
-  if (auto o = add_event(*db_, c.id, now, "RUNNING", c.attempt, "started"); !o.ok()) return o.error();
-  if (auto o = tx.commit(); !o.ok()) return o.error();
-  return std::optional<ClaimedJob>(std::move(c));
+  for (;;) {
+    sel.reset();
+    if (!sel.step()) {
+      if (sel.failed()) return db_error(sel);
+      if (auto o = tx.commit(); !o.ok()) return o.error();
+      return std::optional<ClaimedJob>();
+    }
+    ClaimedJob c;
+    c.id = sel.col_int(0);
+    c.attempt = static_cast<int>(sel.col_int(1)) + 1;
+    c.cluster_job_id = sel.col_text(3);
+    const std::string physics_version = sel.col_text(5);
+    if (sel.col_int(6) == 0 && c.cluster_job_id.empty() && !physics_version.empty()) {
+      cache.reset();
+      cache.bind(1, sel.col_text(4)).bind(2, physics_version);
+      if (cache.step()) {
+        const int64_t from = cache.col_int(0);
+        Stmt up(*db_,
+                "UPDATE jobs SET state = 'SUCCEEDED', cached_from_job_id = ?, finished_unix_ms = ?, "
+                "progress_fraction = 1, progress_eta_s = 0 WHERE id = ? AND state = 'QUEUED'");
+        up.bind(1, from).bind(2, now).bind(3, c.id);
+        if (!up.run()) return db_error(up);
+        if (auto o = copy_result(*db_, c.id, from); !o.ok()) return o.error();
+        if (auto o = add_event(*db_, c.id, now, "SUCCEEDED", 0,
+                               "answered from job " + std::to_string(from) + ", which finished while this one waited");
+            !o.ok())
+          return o.error();
+        if (answered) answered->push_back(c.id);
+        continue;
+      }
+      if (cache.failed()) return db_error(cache);
+    }
+    c.resolved = from_json<v1::JobSpec>(sel.col_text(2));
+    Stmt up(*db_,
+            "UPDATE jobs SET state = 'RUNNING', attempts = ?, started_unix_ms = ?, progress_eta_s = -1 "
+            "WHERE id = ? AND state = 'QUEUED'");
+    up.bind(1, c.attempt).bind(2, now).bind(3, c.id);
+    if (!up.run()) return db_error(up);
+    if (auto o = add_event(*db_, c.id, now, "RUNNING", c.attempt, "started"); !o.ok()) return o.error();
+    if (auto o = tx.commit(); !o.ok()) return o.error();
+    return std::optional<ClaimedJob>(std::move(c));
+  }
 }
 
 Status Store::update_progress(int64_t id, int attempt, const v1::JobProgress& p) {

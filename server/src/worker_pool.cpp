@@ -103,14 +103,20 @@ void WorkerPool::worker_loop(int index) {
   uint64_t seen_signals = 0;
   for (;;) {
     std::optional<ClaimedJob> job;
+    std::vector<int64_t> answered;  // queued duplicates of a spec stored since they were queued
     {
       std::unique_lock lock(mutex_);
       if (stopping_) return;
-      auto claimed = store_.claim_next();
+      auto claimed = store_.claim_next(&answered);
       if (!claimed.ok()) {
         log_line("queue error: " + claimed.error().to_string());
         wake_.wait_for(lock, kErrorBackoff, [&] { return stopping_; });
         continue;
+      }
+      if (!claimed->has_value() && !answered.empty()) {
+        lock.unlock();
+        for (int64_t id : answered) publish(id);
+        continue;  // claim again: the queue changed
       }
       if (!claimed->has_value()) {
         wake_.wait_for(lock, kIdlePoll, [&] { return stopping_ || work_signals_ != seen_signals; });
@@ -127,6 +133,7 @@ void WorkerPool::worker_loop(int index) {
       }
       running_[job->id] = running;
     }
+    for (int64_t id : answered) publish(id);
     run_one(*job);
     {
       std::lock_guard lock(mutex_);

@@ -228,6 +228,59 @@ TEST(Store, QueueOrderStaleFinishAndRecovery) {
   EXPECT_FALSE(store->submit(std::nullopt, {new_job(0.6, "h2")}, rerun)->cached.front());
 }
 
+// The same spec queued twice before either ran (two users, or a pipeline resubmitted
+// while its first sweep still runs) is computed once: the copy waits while the first
+// runs, and is answered from its stored result once it has finished.
+TEST(Store, AQueuedDuplicateWaitsForItsTwinAndIsAnsweredFromIt) {
+  test::TempDir dir;
+  auto store = std::move(*Store::open(dir.file("d.db")));
+  SubmitOptions opt{0, "alice", false, 100};
+  ASSERT_TRUE(store->submit(std::nullopt, {new_job(0.4, "h1")}, opt).ok());
+  ASSERT_TRUE(store->submit(std::nullopt, {new_job(0.4, "h1"), new_job(0.5, "h2")}, opt).ok());
+  std::vector<int64_t> answered;
+  auto first = store->claim_next(&answered);
+  ASSERT_TRUE(first.ok() && first->has_value());
+  EXPECT_DOUBLE_EQ((*first)->resolved.params().rps(), 0.4);
+  auto second = store->claim_next(&answered);  // the twin of the running job is passed over
+  ASSERT_TRUE(second.ok() && second->has_value());
+  EXPECT_DOUBLE_EQ((*second)->resolved.params().rps(), 0.5);
+  auto none = store->claim_next(&answered);
+  ASSERT_TRUE(none.ok());
+  EXPECT_FALSE(none->has_value());
+  EXPECT_TRUE(answered.empty());
+
+  v1::JobResult r;
+  auto* s = r.add_scalars();
+  s->set_name("feed_rate_g_s");
+  s->set_value(2.5);
+  ASSERT_TRUE(*store->finish_succeeded((*first)->id, (*first)->attempt, r));
+  auto after = store->claim_next(&answered);
+  ASSERT_TRUE(after.ok());
+  EXPECT_FALSE(after->has_value());  // nothing left to run: the twin was answered
+  ASSERT_EQ(answered.size(), 1u);
+  const auto twin = store->get_job(answered[0]);
+  ASSERT_TRUE(twin.ok());
+  EXPECT_EQ(twin->state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_EQ(twin->cached_from_job_id(), (*first)->id);
+  v1::GetResultsRequest rr;
+  rr.set_job_id(answered[0]);
+  auto res = store->results(rr);
+  ASSERT_TRUE(res.ok());
+  ASSERT_EQ(res->entries(0).result().scalars_size(), 1);
+  EXPECT_DOUBLE_EQ(res->entries(0).result().scalars(0).value(), 2.5);
+
+  // A rerun is never answered from the store and never waits: it exists to recompute.
+  SubmitOptions rerun = opt;
+  rerun.rerun = true;
+  ASSERT_TRUE(store->submit(std::nullopt, {new_job(0.4, "h1")}, rerun).ok());
+  ASSERT_TRUE(store->submit(std::nullopt, {new_job(0.4, "h1")}, rerun).ok());
+  for (int i = 0; i < 2; ++i) {
+    auto again = store->claim_next(&answered);
+    ASSERT_TRUE(again.ok() && again->has_value());
+  }
+  EXPECT_EQ(answered.size(), 1u);
+}
+
 // The cache key is spec hash + physics version: a new commit (code version) with the same
 // physics reuses a result; other physics does not, and sees the stored one as stale, as
 // do jobs stored before the physics version existed (migration 4 leaves theirs empty).

@@ -115,7 +115,10 @@ class Store {
   Result<int64_t> count_queued();
 
   // Worker side. claim_next: the highest-priority, oldest QUEUED job becomes RUNNING.
-  Result<std::optional<ClaimedJob>> claim_next();
+  // A job whose spec is running already waits for it, and one whose spec has since been
+  // stored is answered from it (its id added to `answered`), so the same spec submitted
+  // twice before either ran is computed once.
+  Result<std::optional<ClaimedJob>> claim_next(std::vector<int64_t>* answered = nullptr);
   Status update_progress(int64_t id, int attempt, const v1::JobProgress& progress);
   // The finishers return false (and change nothing) when the job is no longer RUNNING
   // under this attempt, so a stale worker can never finish a job twice.
