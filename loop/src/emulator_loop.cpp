@@ -6,6 +6,7 @@
 #include <map>
 #include <random>
 #include <sstream>
+#include <tuple>
 
 #include "dem/loop/significance.hpp"
 
@@ -15,6 +16,8 @@ namespace {
 constexpr double kProfile95 = 3.84;  // chi-square(1) 95 % point: the profile interval
 constexpr int kCoarse = 9;           // grid points before the golden-section refinement
 constexpr int kGolden = 14;
+constexpr int kLawRounds = 3;        // coordinate-descent rounds of a moisture law's two ends
+constexpr int kLawGrid = 33;         // term values of each level's profile for a moisture law
 
 // A term's size for the power calculation: what a lab would call a clear effect.
 double power_size(const EmulatorInput& in) {
@@ -55,11 +58,19 @@ struct Row {
 struct Term {
   std::string param;  // "" = base
   double off = 0, lo = 0, hi = 0;
+  // Its own moisture law: linear in moisture from phi at the lowest level to phi_hi at the
+  // highest (monotone by construction), instead of one constant the levels share.
+  bool law = false;
+};
+
+struct LawFit {
+  double constant = 0, nll_constant = 0;  // the best constant, on the law's footing
+  double lo = 0, hi = 0, nll_law = 0;     // the law's ends (lowest, highest level)
 };
 
 struct Fit {
   double nll = std::numeric_limits<double>::infinity();
-  double phi = 0;
+  double phi = 0, phi_hi = kNan;  // phi_hi: the law's value at the highest level
   std::vector<double> log_f;
 };
 
@@ -90,13 +101,29 @@ std::pair<double, double> minimise(F&& f, double a, double b) {
 
 class Problem {
  public:
-  Problem(const EmulatorData& data, std::vector<Row> rows, int levels, double a_lo, double a_hi)
-      : data_(data), rows_(std::move(rows)), levels_(levels), a_lo_(a_lo), a_hi_(a_hi) {
-    by_level_.resize(static_cast<size_t>(levels));
+  Problem(const EmulatorData& data, std::vector<Row> rows, const std::vector<double>& levels, double a_lo, double a_hi)
+      : data_(data), rows_(std::move(rows)), levels_(static_cast<int>(levels.size())), a_lo_(a_lo), a_hi_(a_hi) {
+    by_level_.resize(levels.size());
     for (size_t i = 0; i < rows_.size(); ++i) by_level_[static_cast<size_t>(rows_[i].level)].push_back(i);
+    // Where each level sits between the lowest and the highest level that has rows.
+    double m_lo = kNan, m_hi = kNan;
+    for (size_t l = 0; l < levels.size(); ++l)
+      if (!by_level_[l].empty()) {
+        if (!std::isfinite(m_lo)) m_lo = levels[l];
+        m_hi = levels[l];
+      }
+    frac_.assign(levels.size(), 0.0);
+    for (size_t l = 0; l < levels.size(); ++l)
+      if (m_hi > m_lo) frac_[l] = (levels[l] - m_lo) / (m_hi - m_lo);
   }
 
   const std::vector<Row>& rows() const { return rows_; }
+
+  // The term's value at one level: the constant, or its moisture law there.
+  double phi_at(int level, const Term& t, double phi, double phi_hi) const {
+    return t.law ? phi + (phi_hi - phi) * frac_[static_cast<size_t>(level)] : phi;
+  }
+  double phi_at(int level, const Term& t, const Fit& f) const { return phi_at(level, t, f.phi, f.phi_hi); }
 
   ObservableEmulator::Prediction predict(const Row& r, double log_f, const Term& t, double phi) const {
     return r.oe->predict(model_inputs(data_, r.oe->inputs, log_f, t.param, phi, r.rps));
@@ -104,7 +131,7 @@ class Problem {
 
   // Negative log likelihood of one level's rows (in `mask`) at log10 adhesion log_f.
   double level_nll(int level, double log_f, const Term& t, double phi, const std::vector<double>& y,
-                   const std::vector<char>* mask) const {
+                   const std::vector<char>* mask) const {  // phi: the term's value at this level
     double s = 0;
     for (size_t i : by_level_[static_cast<size_t>(level)]) {
       if (mask && !(*mask)[i]) continue;
@@ -122,15 +149,18 @@ class Problem {
     return false;
   }
 
-  // Best adhesions for a fixed term value.
-  Fit fit_at(const Term& t, double phi, const std::vector<double>& y, const std::vector<char>* mask = nullptr) const {
+  // Best adhesions for a fixed term value (a law: its values at the lowest and highest level).
+  Fit fit_at(const Term& t, double phi, const std::vector<double>& y, const std::vector<char>* mask = nullptr,
+             double phi_hi = kNan) const {
     Fit f;
     f.phi = phi;
+    f.phi_hi = t.law ? phi_hi : kNan;
     f.nll = 0;
     f.log_f.assign(static_cast<size_t>(levels_), kNan);
     for (int l = 0; l < levels_; ++l) {
       if (!level_used(l, mask)) continue;
-      auto [x, v] = minimise([&](double lf) { return level_nll(l, lf, t, phi, y, mask); }, a_lo_, a_hi_);
+      const double at = phi_at(l, t, phi, phi_hi);
+      auto [x, v] = minimise([&](double lf) { return level_nll(l, lf, t, at, y, mask); }, a_lo_, a_hi_);
       f.log_f[static_cast<size_t>(l)] = x;
       f.nll += v;
     }
@@ -139,6 +169,10 @@ class Problem {
 
   Fit fit(const Term& t, const std::vector<double>& y, const std::vector<char>* mask = nullptr) const {
     if (t.param.empty()) return fit_at(t, 0.0, y, mask);
+    if (t.law) {
+      const LawFit lf = fit_law(t, y);
+      return fit_at(t, lf.lo, y, mask, lf.hi);
+    }
     Fit best;
     auto [x, v] = minimise(
         [&](double phi) {
@@ -152,16 +186,63 @@ class Problem {
     return best;
   }
 
+  // A moisture law against its constant, both on the same footing: per level, the best
+  // negative log likelihood over adhesion at kLawGrid values of the term (a profile), so
+  // any law is a sum over levels of interpolated profiles and its two ends are searched
+  // at the cost of one constant fit.
+  LawFit fit_law(const Term& t, const std::vector<double>& y) const {
+    std::vector<std::vector<double>> prof(static_cast<size_t>(levels_));
+    for (int l = 0; l < levels_; ++l) {
+      if (by_level_[static_cast<size_t>(l)].empty()) continue;
+      auto& g = prof[static_cast<size_t>(l)];
+      for (int k = 0; k < kLawGrid; ++k) {
+        const double phi = t.lo + (t.hi - t.lo) * k / (kLawGrid - 1);
+        g.push_back(minimise([&](double lf) { return level_nll(l, lf, t, phi, y, nullptr); }, a_lo_, a_hi_).second);
+      }
+    }
+    // Catmull-Rom through the profile's nodes, so the minima between nodes are not cut off.
+    auto at = [&](const std::vector<double>& g, double phi) {
+      const double u = std::clamp((phi - t.lo) / (t.hi - t.lo), 0.0, 1.0) * (kLawGrid - 1);
+      const int k = std::min(kLawGrid - 2, static_cast<int>(u));
+      const double x = u - k;
+      const double p0 = g[static_cast<size_t>(std::max(0, k - 1))], p1 = g[static_cast<size_t>(k)];
+      const double p2 = g[static_cast<size_t>(k + 1)], p3 = g[static_cast<size_t>(std::min(kLawGrid - 1, k + 2))];
+      return p1 + 0.5 * x * (p2 - p0 + x * (2 * p0 - 5 * p1 + 4 * p2 - p3 + x * (3 * (p1 - p2) + p3 - p0)));
+    };
+    auto nll = [&](double lo, double hi) {
+      double v = 0;
+      for (int l = 0; l < levels_; ++l)
+        if (!prof[static_cast<size_t>(l)].empty())
+          v += at(prof[static_cast<size_t>(l)], lo + (hi - lo) * frac_[static_cast<size_t>(l)]);
+      return v;
+    };
+    LawFit out;
+    std::tie(out.constant, out.nll_constant) = minimise([&](double c) { return nll(c, c); }, t.lo, t.hi);
+    double lo = out.constant, hi = out.constant, best = out.nll_constant;
+    for (int i = 0; i < kLawGrid; ++i)
+      for (int j = 0; j < kLawGrid; ++j) {
+        const double x = t.lo + (t.hi - t.lo) * i / (kLawGrid - 1), z = t.lo + (t.hi - t.lo) * j / (kLawGrid - 1);
+        if (const double v = nll(x, z); v < best) best = v, lo = x, hi = z;
+      }
+    for (int round = 0; round < kLawRounds; ++round) {
+      std::tie(lo, best) = minimise([&](double x) { return nll(x, hi); }, t.lo, t.hi);
+      std::tie(hi, best) = minimise([&](double x) { return nll(lo, x); }, t.lo, t.hi);
+    }
+    out.lo = lo, out.hi = hi;
+    out.nll_law = std::min(best, out.nll_constant);
+    return out;
+  }
+
   std::vector<double> means(const Term& t, const Fit& f) const {
     std::vector<double> m(rows_.size());
     for (size_t i = 0; i < rows_.size(); ++i)
-      m[i] = predict(rows_[i], f.log_f[static_cast<size_t>(rows_[i].level)], t, f.phi).mean;
+      m[i] = predict(rows_[i], f.log_f[static_cast<size_t>(rows_[i].level)], t, phi_at(rows_[i].level, t, f)).mean;
     return m;
   }
   std::vector<double> sds(const Term& t, const Fit& f) const {
     std::vector<double> s(rows_.size());
     for (size_t i = 0; i < rows_.size(); ++i) {
-      const auto p = predict(rows_[i], f.log_f[static_cast<size_t>(rows_[i].level)], t, f.phi);
+      const auto p = predict(rows_[i], f.log_f[static_cast<size_t>(rows_[i].level)], t, phi_at(rows_[i].level, t, f));
       s[i] = std::sqrt(rows_[i].u * rows_[i].u + p.latent_var);
     }
     return s;
@@ -173,6 +254,7 @@ class Problem {
   std::vector<std::vector<size_t>> by_level_;
   int levels_;
   double a_lo_, a_hi_;
+  std::vector<double> frac_;  // per level: 0 at the lowest level with rows, 1 at the highest
 };
 
 std::string fmt(double v, int digits = 4) {
@@ -287,11 +369,17 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
   rep.preflight.push_back("the adhesion scaling exponent (area 2 .. volume 3, the Bond number's law) is not testable "
                           "here: at one model size (preset " + data.preset + ") it rescales the adhesion, which the "
                           "base model fits freely per level; it needs emulators at two sizes or a given adhesion map");
+  if (!terms.empty())
+    rep.preflight.push_back(
+      used_levels >= 3 && n > used_levels + 2
+          ? "an added term's own moisture law (linear in moisture, two values) is tested against its constant"
+          : "an added term's own moisture law is not testable here: it needs 3 or more levels and more rows than "
+            "the adhesions + 2");
   rep.preflight.push_back("smallest attainable p of the bootstrap test: 1/(B+1) = " + fmt(1.0 / (o.bootstrap + 1)) +
                           (1.0 / (o.bootstrap + 1) >= o.significance ? " >= the significance level: raise --bootstrap"
                                                                       : " (below the level " + fmt(o.significance) + ")"));
 
-  Problem prob(data, rows, static_cast<int>(levels.size()), std::log10(adhesion->lo), std::log10(adhesion->hi));
+  Problem prob(data, rows, levels, std::log10(adhesion->lo), std::log10(adhesion->hi));
   std::vector<double> y(rows.size());
   for (size_t i = 0; i < rows.size(); ++i) y[i] = rows[i].y;
 
@@ -300,11 +388,14 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     out.label = label;
     out.term = t.param;
     out.term_value = t.param.empty() ? kNan : f.phi;
+    out.term_law = t.law;
+    if (!t.param.empty())
+      for (size_t l = 0; l < levels.size(); ++l) out.term_values.push_back(prob.phi_at(static_cast<int>(l), t, f));
     out.levels = levels;
     out.log10_adhesion = f.log_f;
     out.nll = f.nll;
     out.n = n;
-    out.k = used_levels + (t.param.empty() ? 0 : 1);
+    out.k = used_levels + (t.param.empty() ? 0 : t.law ? 2 : 1);
     const auto mu = prob.means(t, f), sd = prob.sds(t, f);
     double z2 = 0;
     for (size_t i = 0; i < rows.size(); ++i) {
@@ -367,6 +458,9 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
 
   // The null distribution: datasets from the fitted base model, every model refitted.
   const auto mu0 = prob.means(base_term, base), sd0 = prob.sds(base_term, base);
+  Term final_term;                // the chosen model's term ("" = base), its law's upper end
+  double final_phi_hi = kNan;
+  const bool law_testable = used_levels >= 3 && n > used_levels + 2;
   auto max_lr_of = [&](const std::vector<double>& yy, int* argmax, std::vector<double>* each) {
     const double nll0 = prob.fit(base_term, yy).nll;
     double best = -1;
@@ -448,16 +542,43 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
         rep.terms[c].power = static_cast<double>(hits) / o.power_datasets;
       }
     }
+    Term final_term_of_family = terms[static_cast<size_t>(best)];
+    Fit final_fit = fits[static_cast<size_t>(best)];
+    // The added term's own moisture law, where the data can carry two values of it.
+    if (chosen.added && law_testable) {
+      Term law = final_term_of_family;
+      law.law = true;
+      const LawFit observed = prob.fit_law(law, y);
+      const Fit lf = prob.fit_at(law, observed.lo, y, nullptr, observed.hi);
+      chosen.law_tested = true;
+      chosen.law_lo_value = observed.lo;
+      chosen.law_hi_value = observed.hi;
+      chosen.law_lr = std::max(0.0, 2 * (observed.nll_constant - observed.nll_law));
+      const auto mu1 = prob.means(final_term_of_family, final_fit), sd1 = prob.sds(final_term_of_family, final_fit);
+      int above = 0;
+#pragma omp parallel for schedule(dynamic) reduction(+ : above)
+      for (int b = 0; b < o.bootstrap; ++b) {
+        const auto yy = draw(mu1, sd1, (o.seed + 15485863) * 1000003ULL + static_cast<std::uint64_t>(b));
+        const LawFit f = prob.fit_law(law, yy);
+        above += 2 * (f.nll_constant - f.nll_law) >= chosen.law_lr;
+      }
+      chosen.law_p = (1.0 + above) / (o.bootstrap + 1.0);
+      if (chosen.law_p < o.significance) {
+        chosen.law_added = true;
+        final_term_of_family = law;
+        final_fit = lf;
+      }
+    }
     if (chosen.added) {
-      rep.final_model = describe(terms[static_cast<size_t>(best)], fits[static_cast<size_t>(best)],
-                                 "base + " + chosen.term);
+      rep.final_model = describe(final_term_of_family, final_fit,
+                                 "base + " + chosen.term + (chosen.law_added ? " (its own moisture law)" : ""));
+      final_term = final_term_of_family;
+      final_phi_hi = final_fit.phi_hi;
     }
   }
   if (rep.final_model.label.empty()) rep.final_model = rep.base;
 
   // Cross-experiment prediction: adhesion from one family predicts the other.
-  const Term final_term = rep.final_model.term.empty() ? Term{} : terms[static_cast<size_t>(std::distance(
-      rep.terms.begin(), std::find_if(rep.terms.begin(), rep.terms.end(), [](const TermScore& s) { return s.added; })))];
   for (bool fit_repose : {true, false}) {
     std::vector<char> mask(rows.size()), other(rows.size());
     int n_other = 0;
@@ -469,12 +590,12 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     cp.fitted_on = fit_repose ? "repose" : "feeders";
     cp.predicted = fit_repose ? "feeders" : "repose";
     auto score = [&](const Term& t, double phi) {
-      Fit f = prob.fit_at(t, phi, y, &mask);
+      Fit f = prob.fit_at(t, phi, y, &mask, final_phi_hi);
       double z2 = 0;
       int m = 0;
       for (size_t i = 0; i < rows.size(); ++i) {
         if (!other[i] || !std::isfinite(f.log_f[static_cast<size_t>(rows[i].level)])) continue;
-        const auto p = prob.predict(rows[i], f.log_f[static_cast<size_t>(rows[i].level)], t, phi);
+        const auto p = prob.predict(rows[i], f.log_f[static_cast<size_t>(rows[i].level)], t, prob.phi_at(rows[i].level, t, f));
         const double z = (y[i] - p.mean) / std::sqrt(rows[i].u * rows[i].u + p.latent_var);
         z2 += z * z;
         ++m;
@@ -503,7 +624,12 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     rep.verdict = p_final >= 0.01 ? "term_added" : "partly_explained";
     c << "Added " << s.term << " = " << fmt(s.value) << " (95 % profile interval " << fmt(s.lo) << " .. " << fmt(s.hi)
       << ", off value " << fmt(s.off) << " excluded): LR " << fmt(s.lr) << ", bootstrap p over the " << terms.size()
-      << " candidates " << fmt(rep.p_family) << ". Fitted z-RMS " << fmt(rep.base.z_rms) << " -> "
+      << " candidates " << fmt(rep.p_family) << "."
+      << (s.law_added ? " It follows its own moisture law: " + fmt(s.law_lo_value) + " at " + fmt(levels.front()) +
+                            " % -> " + fmt(s.law_hi_value) + " at " + fmt(levels.back()) + " % (LR " + fmt(s.law_lr) +
+                            " against the constant, bootstrap p " + fmt(s.law_p, 2) + ")."
+                      : "")
+      << " Fitted z-RMS " << fmt(rep.base.z_rms) << " -> "
       << fmt(rep.final_model.z_rms) << "."
       << (p_final >= 0.01 ? ""
                           : " The residual is still too large for the uncertainties (chi2 " + fmt(chi2_final) + " on " +
@@ -566,6 +692,7 @@ nlohmann::json EmulatorLoopReport::to_json() const {
                                                                               : json(nullptr)}});
     return json{{"label", f.label}, {"term", f.term},
                 {"term_value", std::isfinite(f.term_value) ? json(f.term_value) : json(nullptr)},
+                {"term_law", f.term_law}, {"term_values", f.term_values},
                 {"adhesion", adh}, {"nll", f.nll}, {"n", f.n}, {"k", f.k}, {"z_rms", f.z_rms}, {"rows", rows}};
   };
   auto num = [](double v) { return std::isfinite(v) ? json(v) : json(nullptr); };
@@ -574,7 +701,9 @@ nlohmann::json EmulatorLoopReport::to_json() const {
     terms_j.push_back({{"term", t.term}, {"off", t.off}, {"value", num(t.value)}, {"lo", num(t.lo)}, {"hi", num(t.hi)},
                        {"off_excluded", t.off_excluded}, {"lr", num(t.lr)}, {"p_value", num(t.p_value)},
                        {"power", num(t.power)}, {"power_size", num(t.power_size)}, {"added", t.added},
-                       {"note", t.note}});
+                       {"note", t.note}, {"law_tested", t.law_tested}, {"law_added", t.law_added},
+                       {"law_lo_value", num(t.law_lo_value)}, {"law_hi_value", num(t.law_hi_value)},
+                       {"law_lr", num(t.law_lr)}, {"law_p", num(t.law_p)}});
   json cross_j = json::array();
   for (const auto& c : cross)
     cross_j.push_back({{"fitted_on", c.fitted_on}, {"predicted", c.predicted}, {"n", c.n},
@@ -607,6 +736,11 @@ std::string EmulatorLoopReport::text() const {
                   t.added ? "  ADDED" : "");
     s << buf;
   }
+  for (const auto& t : terms)
+    if (t.law_tested)
+      s << "  " << t.term << ", its own moisture law (linear in moisture): " << fmt(t.law_lo_value) << " at the lowest level -> "
+        << fmt(t.law_hi_value) << " at the highest, LR against the constant " << fmt(t.law_lr) << ", bootstrap p "
+        << fmt(t.law_p, 2) << (t.law_added ? "  ADOPTED" : "  (the constant is kept)") << "\n";
   if (std::isfinite(p_family))
     s << "  family: max LR " << fmt(max_lr) << ", bootstrap p " << fmt(p_family, 3) << ", critical LR " << fmt(critical_lr)
       << "; false-positive rate of this decision on null datasets " << fmt(false_positive_rate, 2) << "\n";
@@ -660,7 +794,8 @@ Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& rep, const E
     SimPoint p;
     p.experiment = w.e;
     const auto inputs = data.inputs_of(w.e);
-    p.params = model_inputs(data, inputs, fit.log10_adhesion[static_cast<size_t>(w.level)], fit.term, fit.term_value,
+    const double term_here = fit.term_values.empty() ? fit.term_value : fit.term_values[static_cast<size_t>(w.level)];
+    p.params = model_inputs(data, inputs, fit.log10_adhesion[static_cast<size_t>(w.level)], fit.term, term_here,
                             std::isfinite(w.rps) ? w.rps : 0.8);
     if (w.e == Experiment::kRepose) p.params.erase("rps");
     for (const auto& [k, v] : data.fixed_params) p.params.emplace(k, v);

@@ -23,6 +23,7 @@ double unit_log(double f) { return (std::log10(f) + 8) / (std::log10(2e-6) + 8);
 struct Hidden {
   double mu_r = 0.0;          // rolling resistance
   double wall_ratio_log = 0;  // log10 of wall adhesion over particle adhesion
+  double wall_ratio_log_driest = kNan;  // set: the ratio's own moisture law, from this at 4 % to wall_ratio_log at 20 %
   double friction_pp = 0.36;  // the base value
 };
 
@@ -78,7 +79,10 @@ Dataset dataset(const Hidden& h, std::uint64_t seed) {
   std::normal_distribution<double> z;
   for (int l = 0; l < 5; ++l) {
     const double f = std::pow(10.0, -8 + (0.2876 + 0.1150 * l) * (std::log10(2e-6) + 8));  // unit 0.29 .. 0.75
-    const double fw = std::min(2e-6, f * std::pow(10.0, h.wall_ratio_log));
+    const double ratio_log = std::isfinite(h.wall_ratio_log_driest)
+                                 ? h.wall_ratio_log_driest + (h.wall_ratio_log - h.wall_ratio_log_driest) * l / 4.0
+                                 : h.wall_ratio_log;
+    const double fw = std::min(2e-6, f * std::pow(10.0, ratio_log));
     for (const auto& [obs, u] : {std::pair<const char*, double>{"repose_angle_deg", 2.0}, {"porosity", 0.01},
                                  {"alpha_short", 0.3}}) {
       Measurement m;
@@ -95,9 +99,11 @@ Dataset dataset(const Hidden& h, std::uint64_t seed) {
 }
 
 // Which candidates the loop added, over `trials` datasets of one world.
-std::map<std::string, int> added_terms(const Hidden& h, int trials, std::uint64_t first_seed, int* verdict_base = nullptr) {
+// `laws`: how often the added term's own moisture law was adopted as well.
+std::map<std::string, int> added_terms(const Hidden& h, int trials, std::uint64_t first_seed, int* verdict_base = nullptr,
+                                       int* laws = nullptr, int bootstrap = 39) {
   EmulatorLoopOptions o;
-  o.bootstrap = 39;
+  o.bootstrap = bootstrap;
   o.power_datasets = 0;
   o.candidates = {"rolling_friction", "wall_adhesion_force", "friction_pp"};
   std::map<std::string, int> added;
@@ -106,8 +112,10 @@ std::map<std::string, int> added_terms(const Hidden& h, int trials, std::uint64_
     auto rep = run_emulator_loop(dataset(h, first_seed + 1000 + static_cast<std::uint64_t>(t)), emulator(), o);
     EXPECT_TRUE(rep.ok()) << rep.error().to_string();
     if (!rep.ok()) continue;
-    for (const auto& term : rep->terms)
+    for (const auto& term : rep->terms) {
       if (term.added) ++added[term.term];
+      if (laws && term.law_added) ++*laws;
+    }
     if (verdict_base) *verdict_base += rep->verdict == "base_sufficient";
   }
   return added;
@@ -128,8 +136,8 @@ TEST(EmulatorLoopCandidates, NothingHiddenAddsNothing) {
 
 // One hidden candidate at a realistic size: named in at least 80 % of the datasets
 // (power), another candidate chosen in at most 10 %.
-void expect_named(const char* term, const Hidden& h, std::uint64_t first_seed) {
-  const auto added = added_terms(h, kTrials, first_seed, nullptr);
+void expect_named(const char* term, const Hidden& h, std::uint64_t first_seed, int* laws = nullptr) {
+  const auto added = added_terms(h, kTrials, first_seed, nullptr, laws);
   const int right = added.count(term) ? added.at(term) : 0;
   int wrong = 0;
   for (const auto& [t, n] : added)
@@ -149,7 +157,10 @@ TEST(EmulatorLoopCandidates, HiddenRollingResistanceIsNamed) {
 TEST(EmulatorLoopCandidates, HiddenWallAdhesionIsNamed) {
   Hidden h;
   h.wall_ratio_log = std::log10(20.0);
-  expect_named("wall_adhesion_force", h, 100);
+  int laws = 0;
+  expect_named("wall_adhesion_force", h, 100, &laws);
+  std::printf("a constant wall ratio given a moisture law: %d of %d\n", laws, kTrials);
+  EXPECT_LE(laws, kTrials / 10) << "the moisture-law test's false-positive rate above 0.1";
 }
 
 TEST(EmulatorLoopCandidates, HiddenFrictionIsNamed) {
@@ -175,6 +186,25 @@ TEST(EmulatorLoopCandidates, TwoHiddenEffectsNameATrueTermAndNoFalseOne) {
   EXPECT_GE(true_terms, kTrials * 8 / 10);
   EXPECT_LE(false_terms, kTrials / 10);
   EXPECT_LE(base, kTrials / 10);
+}
+
+// A term with its own moisture law: wall adhesion 30 times the particles' at the driest
+// level, equal at the wettest (about the widest the emulator's wall range allows there).
+// Counted over 30 datasets with 99 bootstrap draws (at 39 the smallest p, 1/40, leaves the
+// law test almost no room below 0.05). The constant ratio's false adoptions: above.
+TEST(EmulatorLoopCandidates, AWallAdhesionWithItsOwnMoistureLawIsNamedWithIt) {
+  constexpr int kLawTrials = 30;
+  Hidden law;
+  law.wall_ratio_log_driest = std::log10(30.0);
+  law.wall_ratio_log = 0.0;
+  int laws = 0;
+  const auto added = added_terms(law, kLawTrials, 500, nullptr, &laws, 99);
+  const int wall = added.count("wall_adhesion_force") ? added.at("wall_adhesion_force") : 0;
+  std::printf("wall adhesion with its own law: named %d of %d, its law adopted %d\n", wall, kLawTrials, laws);
+  EXPECT_GE(wall, kLawTrials * 7 / 10);
+  // Measured 13 of 30 (2026-12-21): the per-level adhesion absorbs much of a law that only
+  // the feeder's alpha sees, one row per level; the power is what it is at this size.
+  EXPECT_GE(laws, kLawTrials * 3 / 10);
 }
 
 }  // namespace

@@ -1,7 +1,8 @@
 #pragma once
 // The loop on an emulator (emulator.hpp): a base model (the seed's: one adhesion per
 // moisture level, every other input at its base value) and one candidate term at a time
-// (a constant the moisture levels share), fitted by maximum likelihood with the variance
+// (a constant the moisture levels share; once added, its own moisture law is tested
+// against the constant), fitted by maximum likelihood with the variance
 // each prediction really has, u^2 + the emulator's latent variance; scored by
 //   - a parametric-bootstrap likelihood-ratio test: null datasets drawn from the fitted
 //     base model, every model refitted to each, the largest LR over the candidates as the
@@ -46,6 +47,8 @@ struct EmulatorFit {
   std::string label;                // "base", "base + rolling_friction"
   std::string term;                 // "" for the base model
   double term_value = kNan;         // the fitted constant (wall_adhesion_force: log10 ratio to the particles')
+  bool term_law = false;            // the term follows its own moisture law: term_values differ per level
+  std::vector<double> term_values;  // the term at each level (empty for the base model)
   std::vector<double> levels, log10_adhesion;
   double nll = kNan;                // negative log likelihood (the constant left out)
   int n = 0, k = 0;
@@ -63,6 +66,11 @@ struct TermScore {
   double power_size = kNan;
   bool added = false;
   std::string note;
+  // Once added: its own moisture law (linear in moisture, so monotone), tested against
+  // the constant by a parametric bootstrap from the fitted constant-term model.
+  bool law_tested = false, law_added = false;
+  double law_lo_value = kNan, law_hi_value = kNan;  // at the lowest and highest level
+  double law_lr = kNan, law_p = kNan;
 };
 
 struct CrossPrediction {
