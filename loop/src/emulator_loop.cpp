@@ -17,7 +17,8 @@ constexpr double kProfile95 = 3.84;  // chi-square(1) 95 % point: the profile in
 constexpr int kCoarse = 9;           // grid points before the golden-section refinement
 constexpr int kGolden = 14;
 constexpr int kLawRounds = 3;        // coordinate-descent rounds of a moisture law's two ends
-constexpr int kLawGrid = 33;         // term values of each level's profile for a moisture law
+constexpr int kLawGrid = 33;
+constexpr double kLog2Pi = 1.8378770664093453;  // log(2 pi), of a Gaussian density         // term values of each level's profile for a moisture law
 
 // A term's size for the power calculation: what a lab would call a clear effect.
 double power_size(const EmulatorInput& in) {
@@ -170,7 +171,7 @@ class Problem {
   Fit fit(const Term& t, const std::vector<double>& y, const std::vector<char>* mask = nullptr) const {
     if (t.param.empty()) return fit_at(t, 0.0, y, mask);
     if (t.law) {
-      const LawFit lf = fit_law(t, y);
+      const LawFit lf = fit_law(t, y, mask);
       return fit_at(t, lf.lo, y, mask, lf.hi);
     }
     Fit best;
@@ -190,14 +191,14 @@ class Problem {
   // negative log likelihood over adhesion at kLawGrid values of the term (a profile), so
   // any law is a sum over levels of interpolated profiles and its two ends are searched
   // at the cost of one constant fit.
-  LawFit fit_law(const Term& t, const std::vector<double>& y) const {
+  LawFit fit_law(const Term& t, const std::vector<double>& y, const std::vector<char>* mask = nullptr) const {
     std::vector<std::vector<double>> prof(static_cast<size_t>(levels_));
     for (int l = 0; l < levels_; ++l) {
-      if (by_level_[static_cast<size_t>(l)].empty()) continue;
+      if (!level_used(l, mask)) continue;
       auto& g = prof[static_cast<size_t>(l)];
       for (int k = 0; k < kLawGrid; ++k) {
         const double phi = t.lo + (t.hi - t.lo) * k / (kLawGrid - 1);
-        g.push_back(minimise([&](double lf) { return level_nll(l, lf, t, phi, y, nullptr); }, a_lo_, a_hi_).second);
+        g.push_back(minimise([&](double lf) { return level_nll(l, lf, t, phi, y, mask); }, a_lo_, a_hi_).second);
       }
     }
     // Catmull-Rom through the profile's nodes, so the minima between nodes are not cut off.
@@ -578,6 +579,35 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
   }
   if (rep.final_model.label.empty()) rep.final_model = rep.base;
 
+  // Held-out scores: each row left out in turn, the model refitted, the row predicted.
+  auto held_out = [&](const Term& t) {
+    HeldOut h;
+    std::vector<double> lp(rows.size(), kNan), z(rows.size(), kNan);
+#pragma omp parallel for schedule(dynamic)
+    for (int i = 0; i < n; ++i) {
+      std::vector<char> mask(rows.size(), 1);
+      mask[static_cast<size_t>(i)] = 0;
+      const int level = rows[static_cast<size_t>(i)].level;
+      if (!prob.level_used(level, &mask)) continue;  // its level has no other row
+      const Fit f = prob.fit(t, y, &mask);
+      const auto p = prob.predict(rows[static_cast<size_t>(i)], f.log_f[static_cast<size_t>(level)], t,
+                                  prob.phi_at(level, t, f));
+      const double u = rows[static_cast<size_t>(i)].u, var = u * u + p.latent_var, d = y[static_cast<size_t>(i)] - p.mean;
+      lp[static_cast<size_t>(i)] = -0.5 * (d * d / var + (kLog2Pi + std::log(var)));
+      z[static_cast<size_t>(i)] = d / std::sqrt(var);
+    }
+    double sum_lp = 0, z2 = 0;
+    for (size_t i = 0; i < rows.size(); ++i)
+      if (std::isfinite(lp[i])) sum_lp += lp[i], z2 += z[i] * z[i], ++h.rows;
+    if (h.rows > 0) h.lpd = sum_lp, h.z_rms = std::sqrt(z2 / h.rows);
+    return h;
+  };
+  if (o.heldout) {
+    rep.base_heldout = held_out(base_term);
+    for (size_t c = 0; c < terms.size(); ++c) rep.terms[c].heldout = held_out(terms[c]);
+    rep.final_heldout = final_term.param.empty() ? rep.base_heldout : held_out(final_term);
+  }
+
   // Cross-experiment prediction: adhesion from one family predicts the other.
   for (bool fit_repose : {true, false}) {
     std::vector<char> mask(rows.size()), other(rows.size());
@@ -625,6 +655,9 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     c << "Added " << s.term << " = " << fmt(s.value) << " (95 % profile interval " << fmt(s.lo) << " .. " << fmt(s.hi)
       << ", off value " << fmt(s.off) << " excluded): LR " << fmt(s.lr) << ", bootstrap p over the " << terms.size()
       << " candidates " << fmt(rep.p_family) << "."
+      << (std::isfinite(rep.base_heldout.z_rms) && std::isfinite(rep.final_heldout.z_rms)
+              ? " Held-out z-RMS " + fmt(rep.base_heldout.z_rms) + " -> " + fmt(rep.final_heldout.z_rms) + "."
+              : "")
       << (s.law_added ? " It follows its own moisture law: " + fmt(s.law_lo_value) + " at " + fmt(levels.front()) +
                             " % -> " + fmt(s.law_hi_value) + " at " + fmt(levels.back()) + " % (LR " + fmt(s.law_lr) +
                             " against the constant, bootstrap p " + fmt(s.law_p, 2) + ")."
@@ -703,7 +736,9 @@ nlohmann::json EmulatorLoopReport::to_json() const {
                        {"power", num(t.power)}, {"power_size", num(t.power_size)}, {"added", t.added},
                        {"note", t.note}, {"law_tested", t.law_tested}, {"law_added", t.law_added},
                        {"law_lo_value", num(t.law_lo_value)}, {"law_hi_value", num(t.law_hi_value)},
-                       {"law_lr", num(t.law_lr)}, {"law_p", num(t.law_p)}});
+                       {"law_lr", num(t.law_lr)}, {"law_p", num(t.law_p)},
+                       {"heldout", {{"rows", t.heldout.rows}, {"lpd", num(t.heldout.lpd)}, {"z_rms", num(t.heldout.z_rms)}}}});
+  auto held_j = [&](const HeldOut& h) { return json{{"rows", h.rows}, {"lpd", num(h.lpd)}, {"z_rms", num(h.z_rms)}}; };
   json cross_j = json::array();
   for (const auto& c : cross)
     cross_j.push_back({{"fitted_on", c.fitted_on}, {"predicted", c.predicted}, {"n", c.n},
@@ -712,6 +747,7 @@ nlohmann::json EmulatorLoopReport::to_json() const {
           {"not_predicted", not_predicted}, {"base", fit_json(base)}, {"final_model", fit_json(final_model)},
           {"terms", terms_j},       {"max_lr", num(max_lr)},        {"p_family", num(p_family)},
           {"critical_lr", num(critical_lr)}, {"false_positive_rate", num(false_positive_rate)},
+          {"heldout_base", held_j(base_heldout)}, {"heldout_final", held_j(final_heldout)},
           {"cross_prediction", cross_j}, {"verdict", verdict},       {"conclusion", conclusion},
           {"wall_s", wall_s}};
 }
@@ -744,6 +780,16 @@ std::string EmulatorLoopReport::text() const {
   if (std::isfinite(p_family))
     s << "  family: max LR " << fmt(max_lr) << ", bootstrap p " << fmt(p_family, 3) << ", critical LR " << fmt(critical_lr)
       << "; false-positive rate of this decision on null datasets " << fmt(false_positive_rate, 2) << "\n";
+  if (base_heldout.rows > 0) {
+    s << "\nHeld out (each row left out, the model refitted, the row predicted; log predictive density, z-RMS):\n";
+    s << "  base: " << fmt(base_heldout.lpd) << ", " << fmt(base_heldout.z_rms) << " over " << base_heldout.rows
+      << " rows\n";
+    for (const auto& t : terms)
+      if (t.heldout.rows > 0)
+        s << "  + " << t.term << ": " << fmt(t.heldout.lpd) << ", " << fmt(t.heldout.z_rms) << "\n";
+    if (final_model.term_law)
+      s << "  final (its own moisture law): " << fmt(final_heldout.lpd) << ", " << fmt(final_heldout.z_rms) << "\n";
+  }
   if (!cross.empty()) {
     s << "\nCross-experiment prediction (adhesion fitted on one family, z-RMS of the other; base -> final):\n";
     for (const auto& c : cross)

@@ -104,7 +104,7 @@ TEST(EmulatorLoop, HiddenRollingResistanceIsNamedAndNothingHiddenAddsNothing) {
   o.power_datasets = 0;
   o.candidates = {"rolling_friction"};
   const int trials = 50;
-  int named = 0, false_added = 0, base_ok = 0;
+  int named = 0, false_added = 0, base_ok = 0, halved = 0;
   double mu_sum = 0;
   for (int t = 0; t < trials; ++t) {
     o.seed = 1 + static_cast<std::uint64_t>(t);
@@ -113,15 +113,19 @@ TEST(EmulatorLoop, HiddenRollingResistanceIsNamedAndNothingHiddenAddsNothing) {
     if (any_added(*hidden)) {
       ++named;
       mu_sum += hidden->terms[0].value;
+      // The held-out error (rows left out one at a time) of the final model against the base's.
+      halved += hidden->final_heldout.z_rms <= 0.5 * hidden->base_heldout.z_rms;
+      EXPECT_EQ(hidden->base_heldout.rows, 15);
     }
     auto null = run_emulator_loop(dataset(0.0, 500 + t), emulator(), o);
     ASSERT_TRUE(null.ok());
     false_added += any_added(*null);
     base_ok += null->verdict == "base_sufficient";
   }
-  std::printf("hidden mu_r = 0.2 named in %d of %d datasets (mean mu_r %.3f); nothing hidden: a term added in %d, "
-              "base_sufficient in %d of %d\n",
-              named, trials, named ? mu_sum / named : 0.0, false_added, base_ok, trials);
+  std::printf("hidden mu_r = 0.2 named in %d of %d datasets (mean mu_r %.3f), held-out z-RMS at least halved in %d; "
+              "nothing hidden: a term added in %d, base_sufficient in %d of %d\n",
+              named, trials, named ? mu_sum / named : 0.0, halved, false_added, base_ok, trials);
+  EXPECT_GE(halved, named * 8 / 10) << "the held-out error is not halved";
   EXPECT_GE(named, trials * 8 / 10) << "power";
   ASSERT_GT(named, 0);
   EXPECT_NEAR(mu_sum / named, 0.2, 0.05);  // within 25 %

@@ -104,6 +104,7 @@ std::map<std::string, int> added_terms(const Hidden& h, int trials, std::uint64_
                                        int* laws = nullptr, int bootstrap = 39) {
   EmulatorLoopOptions o;
   o.bootstrap = bootstrap;
+  o.heldout = false;  // scored in test_emulator_loop.cpp; here only the decision is counted
   o.power_datasets = 0;
   o.candidates = {"rolling_friction", "wall_adhesion_force", "friction_pp"};
   std::map<std::string, int> added;

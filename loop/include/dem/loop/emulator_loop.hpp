@@ -31,6 +31,7 @@ struct EmulatorLoopOptions {
   int power_datasets = 100;   // per scenario, for the false-positive rate and each power
   double significance = 0.05; // family-wise over the candidates
   std::uint64_t seed = 1;
+  bool heldout = true;        // score every model on rows left out one at a time
   // Candidate terms by emulator input; empty: every input but adhesion_force and rps.
   std::vector<std::string> candidates;
 };
@@ -56,8 +57,18 @@ struct EmulatorFit {
   std::vector<RowPrediction> rows;
 };
 
+// Each row left out in turn, the model refitted to the rest (its level's adhesion from the
+// level's other rows), the row predicted: log predictive density and z-RMS over the rows
+// whose level keeps another row. It scores how well a model ties one observable to the
+// others at a level, which is what a mechanism changes.
+struct HeldOut {
+  int rows = 0;
+  double lpd = kNan, z_rms = kNan;
+};
+
 struct TermScore {
   std::string term;
+  HeldOut heldout;
   double off = 0, value = kNan, lo = kNan, hi = kNan;  // profile interval (95 %)
   bool off_excluded = false;
   double lr = kNan;        // 2 (nll_base - nll_term)
@@ -84,6 +95,7 @@ struct EmulatorLoopReport {
   std::vector<std::string> preflight;      // what this dataset can and cannot support
   std::vector<std::string> not_predicted;  // rows left out, as sentences
   EmulatorFit base, final_model;
+  HeldOut base_heldout, final_heldout;
   std::vector<TermScore> terms;
   double max_lr = kNan, p_family = kNan;  // the max-LR statistic and its bootstrap p
   double critical_lr = kNan;              // the bootstrap (1 - significance) quantile
