@@ -46,7 +46,7 @@ struct DemLoopFlags {
   int priority = 0;
   std::string emulator;  // loop: fit and decide on this stored emulator instead of the DEM
   int bootstrap = 199;       // with emulator: null datasets of the LR test
-  int power_datasets = 100;  // with emulator: datasets per power / false-positive estimate
+  int power_datasets = 200;  // with emulator: datasets per power / false-positive estimate
   bool confirm = false;      // with emulator: run the chosen model on the DEM at its fitted points
   int confirm_runs = 30;     // at most this many DEM runs for it
 };

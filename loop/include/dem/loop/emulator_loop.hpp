@@ -28,7 +28,7 @@ namespace dem::loop {
 
 struct EmulatorLoopOptions {
   int bootstrap = 199;        // null datasets of the LR test (smallest p: 1 / (B + 1))
-  int power_datasets = 100;   // per scenario, for the false-positive rate and each power
+  int power_datasets = 200;   // per scenario, for the false-positive rate and each power
   double significance = 0.05; // family-wise over the candidates
   std::uint64_t seed = 1;
   bool heldout = true;        // score every model on rows left out one at a time
