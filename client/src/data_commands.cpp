@@ -175,6 +175,11 @@ class EmulatorCommand final : public Command {
     build_->add_option("--points", o_.points, "Halton points (a larger design extends a smaller one)")
         ->check(CLI::Range(1, 4096))
         ->capture_default_str();
+    build_->add_option("--base-line", o_.base_line,
+                       "points on the base model's slice (rolling 0, wall adhesion = particles', base friction) "
+                       "besides the Halton points, where the loop's null model lives")
+        ->check(CLI::Range(0, 4096))
+        ->capture_default_str();
     build_->add_option("--seeds", o_.seeds, "replicate seeds of every point")
         ->delimiter(',')
         ->check(unsigned_digits())

@@ -179,7 +179,9 @@ void print_summary(const loop::EmulatorData& d, const loop::Emulator* em, Format
   }
   std::cerr << "emulator " << d.name << " (preset " << d.preset << ", physics "
             << (d.physics_version.empty() ? "(none yet)" : d.physics_version) << "): " << d.points
-            << " Halton points x " << d.seeds.size() << " seeds; runs took " << fixed4(wall / 3600) << " core-h\n";
+            << " Halton points"
+            << (d.base_line > 0 ? " + " + std::to_string(d.base_line) + " on the base model's line" : std::string())
+            << " x " << d.seeds.size() << " seeds; runs took " << fixed4(wall / 3600) << " core-h\n";
   for (const auto& in : d.inputs)
     std::cerr << "  input " << in.param << " " << (in.log_scale ? "log10 " : "") << "[" << in.lo << ", " << in.hi
               << "] " << in.unit << (in.feeders_only ? " (feeders)" : "") << "\n";
@@ -254,6 +256,7 @@ int emulator_build(Connection& c, const EmulatorBuildOptions& o) {
   d.created_utc = utc_now();
   d.command = o.command;
   d.points = o.points;
+  d.base_line = o.base_line;
   d.seeds = o.seeds;
   auto inputs = loop::emulator_inputs(o.inputs);
   if (!inputs.ok()) return std::cerr << "demctl: --inputs: " << inputs.error().message << "\n", kExitUsage;

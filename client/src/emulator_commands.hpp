@@ -20,6 +20,7 @@ struct EmulatorBuildOptions {
   std::vector<std::string> inputs = {"adhesion_force", "rolling_friction", "wall_adhesion_force", "friction_pp", "rps"};
   std::vector<std::string> experiments = {"repose", "short_feeder"};
   int points = 24;
+  int base_line = 0;  // points on the base model's slice besides the Halton design
   std::vector<std::uint64_t> seeds = {1, 2};
   std::vector<std::string> sets;  // key=value held in every run
   std::string owner;

@@ -117,6 +117,26 @@ std::vector<EmulatorRun> EmulatorData::design_runs(Experiment e) const {
       out.push_back(std::move(r));
     }
   }
+  for (int j = 1; j <= base_line; ++j) {
+    ParamMap params;
+    const double adhesion = inputs.front().from_unit(radical_inverse(static_cast<std::uint64_t>(j), 2));
+    for (const auto& in : inputs) {
+      if (in.feeders_only && e == Experiment::kRepose) continue;
+      double v = emulator_base_value(in.param);
+      if (in.param == "adhesion_force") v = adhesion;
+      else if (in.param == "rps") v = in.from_unit(radical_inverse(static_cast<std::uint64_t>(j), 3));
+      else if (in.param == "wall_adhesion_force") v = std::clamp(adhesion, in.lo, in.hi);  // ratio 1
+      params[in.param] = std::clamp(v, in.lo, in.hi);
+    }
+    for (auto seed : seeds) {
+      EmulatorRun r;
+      r.experiment = e;
+      r.point = -j;
+      r.seed = seed;
+      r.params = params;
+      out.push_back(std::move(r));
+    }
+  }
   return out;
 }
 
@@ -165,6 +185,9 @@ nlohmann::json to_json(const EmulatorData& d) {
           {"command", d.command},
           {"design", {{"sequence", "halton (bases 2, 3, 5, ... in input order; indices 1..points)"},
                       {"points", d.points},
+                      {"base_line", d.base_line},
+                      {"base_line_sequence", "points -1..-base_line: adhesion van der Corput base 2, rps base 3, "
+                                             "every other input at its base value"},
                       {"seeds", d.seeds}}},
           {"inputs", inputs},
           {"experiments", experiments},
@@ -185,6 +208,8 @@ Result<EmulatorData> emulator_from_json(const nlohmann::json& j) {
     d.command = j.value("command", "");
     d.points = j.at("design").at("points").get<int>();
     d.seeds = j.at("design").at("seeds").get<std::vector<std::uint64_t>>();
+    d.base_line = j.at("design").value("base_line", 0);  // files before the base line have none
+    if (d.base_line < 0 || d.base_line > 4096) return invalid_argument("design.base_line", "must be 0..4096");
     if (d.points < 1 || d.points > 100000) return invalid_argument("design.points", "must be 1..100000");
     if (d.seeds.empty() || d.seeds.size() > 100) return invalid_argument("design.seeds", "1..100 seeds");
     for (const auto& in : j.at("inputs")) {
@@ -236,6 +261,7 @@ Result<EmulatorData> emulator_from_json(const nlohmann::json& j) {
 Status check_emulator(const EmulatorData& d) {
   constexpr int kMaxPoints = 4096;
   if (d.points < 1 || d.points > kMaxPoints) return invalid_argument("design.points", "must be 1..4096");
+  if (d.base_line < 0 || d.base_line > kMaxPoints) return invalid_argument("design.base_line", "must be 0..4096");
   std::set<std::string> versions;
   std::set<std::tuple<int, int, std::uint64_t>> seen;
   for (size_t i = 0; i < d.runs.size(); ++i) {
@@ -243,8 +269,11 @@ Status check_emulator(const EmulatorData& d) {
     const std::string field = "runs[" + std::to_string(i) + "]";
     if (std::find(d.experiments.begin(), d.experiments.end(), r.experiment) == d.experiments.end())
       return invalid_argument(field + ".experiment", "not one of the emulator's experiments");
-    if (r.point < 1 || r.point > d.points)
-      return invalid_argument(field + ".point", "must be 1.." + std::to_string(d.points));
+    if (r.point == 0 || r.point > d.points || r.point < -d.base_line)
+      return invalid_argument(field + ".point", "must be 1.." + std::to_string(d.points) +
+                                                    (d.base_line > 0 ? " or -1..-" + std::to_string(d.base_line) +
+                                                                           " (the base line)"
+                                                                     : ""));
     if (std::find(d.seeds.begin(), d.seeds.end(), r.seed) == d.seeds.end())
       return invalid_argument(field + ".seed", "not one of the design's seeds");
     if (!seen.insert({static_cast<int>(r.experiment), r.point, r.seed}).second)

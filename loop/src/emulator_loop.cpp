@@ -804,39 +804,57 @@ Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& rep, const E
                                           Simulator& sim, std::vector<std::uint64_t> seeds, int max_runs) {
   if (seeds.empty()) return invalid_argument("seeds", "at least one seed");
   if (max_runs < 1) return invalid_argument("max_runs", "at least one run");
-  const auto& fit = rep.final_model;
   const auto& data = em.data();
-  // The points: (level, experiment, rps) the dataset measures, at the fitted adhesion.
+  // The decision compares two models when a term was added: both must stand where the
+  // emulator holds (an emulator biased at the base model's points makes a term look needed).
+  std::vector<const EmulatorFit*> models = {&rep.final_model};
+  if (!rep.final_model.term.empty()) models.push_back(&rep.base);
+  // The points: per model, (level, experiment, rps) the dataset measures, at its fitted adhesion.
   struct Want {
-    int level;
+    int model, level;
     Experiment e;
     double rps;
   };
-  std::vector<Want> wants;
-  for (const auto& m : ds.rows) {
-    const Experiment e = experiment_of(m);
-    if (e == Experiment::kNone) continue;
-    const int level = static_cast<int>(std::lower_bound(fit.levels.begin(), fit.levels.end(), m.moisture_pct) -
-                                       fit.levels.begin());
-    if (level >= static_cast<int>(fit.levels.size()) || !std::isfinite(fit.log10_adhesion[static_cast<size_t>(level)]))
-      continue;
-    const double rps = e == Experiment::kRepose ? kNan : (std::isfinite(m.rps) ? m.rps : 0.8);
-    bool seen = false;
-    for (const auto& w : wants)
-      seen |= w.level == level && w.e == e && (e == Experiment::kRepose || w.rps == rps);
-    if (!seen) wants.push_back({level, e, rps});
+  std::vector<std::vector<Want>> per_model(models.size());
+  for (size_t k = 0; k < models.size(); ++k) {
+    const auto& fit = *models[k];
+    auto& wants = per_model[k];
+    for (const auto& m : ds.rows) {
+      const Experiment e = experiment_of(m);
+      if (e == Experiment::kNone) continue;
+      const int level = static_cast<int>(std::lower_bound(fit.levels.begin(), fit.levels.end(), m.moisture_pct) -
+                                         fit.levels.begin());
+      if (level >= static_cast<int>(fit.levels.size()) ||
+          !std::isfinite(fit.log10_adhesion[static_cast<size_t>(level)]))
+        continue;
+      const double rps = e == Experiment::kRepose ? kNan : (std::isfinite(m.rps) ? m.rps : 0.8);
+      bool seen = false;
+      for (const auto& w : wants) seen |= w.level == level && w.e == e && (e == Experiment::kRepose || w.rps == rps);
+      if (!seen) wants.push_back({static_cast<int>(k), level, e, rps});
+    }
   }
   Confirmation out;
-  if (wants.empty()) return invalid_argument("dataset", "no row the fitted model predicts");
-  while (seeds.size() > 1 && wants.size() * seeds.size() > static_cast<size_t>(max_runs)) seeds.pop_back();
-  if (wants.size() * seeds.size() > static_cast<size_t>(max_runs)) {
-    out.note = "only " + std::to_string(max_runs) + " of " + std::to_string(wants.size()) + " points run (the run limit)";
-    wants.resize(static_cast<size_t>(max_runs));
+  if (per_model[0].empty()) return invalid_argument("dataset", "no row the fitted model predicts");
+  size_t total = 0;
+  for (const auto& w : per_model) total += w.size();
+  while (seeds.size() > 1 && total * seeds.size() > static_cast<size_t>(max_runs)) seeds.pop_back();
+  if (total * seeds.size() > static_cast<size_t>(max_runs)) {
+    // An even share of the run limit per model, the chosen one first.
+    const size_t share = std::max<size_t>(1, static_cast<size_t>(max_runs) / models.size());
+    size_t left = static_cast<size_t>(max_runs);
+    for (auto& w : per_model) {
+      w.resize(std::min({w.size(), share, left}));
+      left -= w.size();
+    }
+    out.note = "only " + std::to_string(max_runs) + " of " + std::to_string(total) + " points run (the run limit)";
   }
+  std::vector<Want> wants;
+  for (const auto& w : per_model) wants.insert(wants.end(), w.begin(), w.end());
   SimRequest req;
   req.seeds = seeds;
   req.stage = "confirmation";
   for (const auto& w : wants) {
+    const auto& fit = *models[static_cast<size_t>(w.model)];
     SimPoint p;
     p.experiment = w.e;
     const auto inputs = data.inputs_of(w.e);
@@ -853,14 +871,16 @@ Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& rep, const E
   auto res = sim.evaluate(req);
   if (!res.ok()) return res.error();
   out.runs = static_cast<int>(wants.size() * seeds.size());
-  double z2 = 0;
-  int nz = 0;
+  std::vector<double> z2(models.size(), 0.0);
+  std::vector<int> nz(models.size(), 0);
   for (size_t i = 0; i < wants.size(); ++i) {
+    const auto& fit = *models[static_cast<size_t>(wants[i].model)];
     for (const auto& oe : em.observables()) {
       if (oe.experiment != wants[i].e) continue;
       auto it = (*res)[i].find(oe.observable);
       if (it == (*res)[i].end()) continue;
       ConfirmationPoint cp;
+      cp.model = wants[i].model == 0 ? "final" : "base";
       cp.moisture_pct = fit.levels[static_cast<size_t>(wants[i].level)];
       cp.experiment = std::string(experiment_name(wants[i].e));
       cp.observable = oe.observable;
@@ -875,12 +895,13 @@ Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& rep, const E
                             ? it->second.std_error
                             : std::sqrt(p.sim_var / std::max(1, it->second.replicates));
       cp.z = (cp.simulated_mean - cp.emulator_mean) / std::sqrt(p.latent_var + cp.simulated_se * cp.simulated_se);
-      if (std::isfinite(cp.z)) z2 += cp.z * cp.z, ++nz;
+      if (std::isfinite(cp.z)) z2[static_cast<size_t>(wants[i].model)] += cp.z * cp.z, ++nz[static_cast<size_t>(wants[i].model)];
       out.points.push_back(cp);
     }
   }
-  out.z_rms = nz > 0 ? std::sqrt(z2 / nz) : kNan;
-  out.consistent = std::isfinite(out.z_rms) && out.z_rms < 2;
+  out.z_rms = nz[0] > 0 ? std::sqrt(z2[0] / nz[0]) : kNan;
+  if (models.size() > 1) out.base_z_rms = nz[1] > 0 ? std::sqrt(z2[1] / nz[1]) : kNan;
+  out.consistent = std::isfinite(out.z_rms) && out.z_rms < 2 && (models.size() == 1 || !(out.base_z_rms >= 2));
   return out;
 }
 
@@ -889,25 +910,29 @@ nlohmann::json Confirmation::to_json() const {
   auto num = [](double v) { return std::isfinite(v) ? json(v) : json(nullptr); };
   json pts = json::array();
   for (const auto& p : points)
-    pts.push_back({{"moisture_pct", p.moisture_pct}, {"experiment", p.experiment}, {"observable", p.observable},
+    pts.push_back({{"model", p.model}, {"moisture_pct", p.moisture_pct}, {"experiment", p.experiment}, {"observable", p.observable},
                    {"rps", num(p.rps)}, {"emulator_mean", num(p.emulator_mean)}, {"emulator_sd", num(p.emulator_sd)},
                    {"simulated_mean", num(p.simulated_mean)}, {"simulated_se", num(p.simulated_se)},
                    {"replicates", p.replicates}, {"z", num(p.z)}});
-  return {{"runs", runs}, {"points", pts}, {"z_rms", num(z_rms)}, {"consistent", consistent}, {"note", note}};
+  return {{"runs", runs},          {"points", pts},           {"z_rms", num(z_rms)},
+          {"base_z_rms", num(base_z_rms)}, {"consistent", consistent}, {"note", note}};
 }
 
 std::string Confirmation::text() const {
   std::ostringstream s;
   s << "\nConfirmation on the DEM at the fitted points (" << runs << " runs):\n";
-  s << "  moisture  experiment     observable           emulator          DEM               z\n";
+  s << "  model  moisture  experiment     observable           emulator          DEM               z\n";
   for (const auto& p : points) {
     char buf[256];
-    std::snprintf(buf, sizeof buf, "  %-8s  %-13s  %-19s  %-8s +- %-6s %-8s +- %-6s %s\n", fmt(p.moisture_pct).c_str(),
+    std::snprintf(buf, sizeof buf, "  %-5s  %-8s  %-13s  %-19s  %-8s +- %-6s %-8s +- %-6s %s\n", p.model.c_str(),
+                  fmt(p.moisture_pct).c_str(),
                   p.experiment.c_str(), p.observable.c_str(), fmt(p.emulator_mean).c_str(), fmt(p.emulator_sd, 2).c_str(),
                   fmt(p.simulated_mean).c_str(), fmt(p.simulated_se, 2).c_str(), fmt(p.z, 2).c_str());
     s << buf;
   }
-  s << "  z-RMS " << fmt(z_rms, 3) << ": "
+  s << "  z-RMS " << fmt(z_rms, 3) << " at the chosen model's points"
+    << (std::isfinite(base_z_rms) ? ", " + fmt(base_z_rms, 3) + " at the base model's (the decision's other side)" : "")
+    << ": "
     << (consistent ? "the emulator holds where the decision was made"
                    : "the emulator and the DEM disagree here: rebuild the emulator with more points before trusting the decision")
     << (note.empty() ? "" : " (" + note + ")") << "\n";

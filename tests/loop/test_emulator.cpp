@@ -55,6 +55,48 @@ TEST(Emulator, DesignGrowsAsAPrefixAndReposeHasNoSpeed) {
   EXPECT_EQ(small.sim_point(Experiment::kRepose, repose[0].params).options.at("rolling_model"), "epsd");
 }
 
+// The base line: points on the loop's null slice (rolling 0, wall adhesion equal to the
+// particles', friction 0.36), adhesion by van der Corput in base 2, speed in base 3, so a
+// longer line extends a shorter one; its runs pass the file's check and survive a round
+// trip, and a point beyond the line is refused.
+TEST(Emulator, TheBaseLineLiesOnTheBaseModelsSliceAndGrowsAsAPrefix) {
+  auto d = design(4, {"adhesion_force", "rolling_friction", "wall_adhesion_force", "friction_pp", "rps"});
+  d.base_line = 3;
+  auto longer = d;
+  longer.base_line = 6;
+  const auto runs = d.design_runs(Experiment::kShortFeeder), more = longer.design_runs(Experiment::kShortFeeder);
+  ASSERT_EQ(runs.size(), (4u + 3u) * 2u);
+  std::vector<EmulatorRun> line;
+  for (const auto& r : runs)
+    if (r.point < 0) line.push_back(r);
+  ASSERT_EQ(line.size(), 6u);
+  for (size_t i = 0; i < runs.size(); ++i) EXPECT_EQ(runs[i].params, more[i].params);
+  const auto& first = line[0].params;  // point -1: the log-centre of adhesion, a third up the speed's range
+  EXPECT_EQ(line[0].point, -1);
+  EXPECT_NEAR(std::log10(first.at("adhesion_force")), 0.5 * (std::log10(1e-8) + std::log10(2e-6)), 1e-12);
+  EXPECT_DOUBLE_EQ(first.at("rps"), 0.4 + 0.42 / 3);
+  for (const auto& r : line) {
+    EXPECT_EQ(r.params.at("rolling_friction"), 0.0);
+    EXPECT_EQ(r.params.at("friction_pp"), 0.36);
+    EXPECT_EQ(r.params.at("wall_adhesion_force"), r.params.at("adhesion_force"));
+  }
+  EXPECT_NEAR(std::log10(line[2].params.at("adhesion_force")), std::log10(1e-8) + 0.25 * (std::log10(2e-6) + 8), 1e-12);
+
+  for (auto r : runs) {
+    r.state = "pending";
+    d.runs.push_back(r);
+  }
+  ASSERT_TRUE(check_emulator(d).ok()) << check_emulator(d).error().to_string();
+  auto back = emulator_from_json(nlohmann::json::parse(to_json(d).dump()));
+  ASSERT_TRUE(back.ok()) << back.error().to_string();
+  EXPECT_EQ(back->base_line, 3);
+  EXPECT_TRUE(check_emulator(*back).ok());
+  d.runs.back().point = -4;
+  const auto refused = check_emulator(d);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.error().message.find("-1..-3"), std::string::npos) << refused.error().message;
+}
+
 TEST(Emulator, RefusesUnknownOrMisorderedInputs) {
   EXPECT_FALSE(emulator_inputs({"adhesion_force", "stickiness"}).ok());
   EXPECT_NE(emulator_inputs({"adhesion_force", "stickiness"}).error().message.find("stickiness"), std::string::npos);

@@ -216,19 +216,26 @@ class WorldSimulator final : public Simulator {
 
 TEST(EmulatorLoop, TheChosenModelIsConfirmedOnTheSimulatorItStandsFor) {
   EmulatorLoopOptions o;
-  o.bootstrap = 19;
+  o.bootstrap = 39;
   o.power_datasets = 0;
   o.candidates = {"rolling_friction"};
   const Dataset ds = dataset(0.2, 7);
   auto rep = run_emulator_loop(ds, emulator(), o);
   ASSERT_TRUE(rep.ok());
+  ASSERT_EQ(rep->final_model.term, "rolling_friction") << rep->text();
   WorldSimulator same(0.0), biased(5.0);
   auto good = confirm_on_simulator(*rep, emulator(), ds, same);
   ASSERT_TRUE(good.ok()) << good.error().to_string();
-  EXPECT_EQ(good->runs, 20);  // 5 levels x (repose, short feeder) x 2 seeds
+  // The chosen model and the base it was preferred to, 5 levels x (repose, short feeder)
+  // each: 20 points, so one seed within the limit of 30 runs.
+  EXPECT_EQ(good->runs, 20);
   EXPECT_EQ(same.runs(), 20);
-  EXPECT_EQ(good->points.size(), 15u);
+  EXPECT_EQ(good->points.size(), 30u);
+  EXPECT_TRUE(std::isfinite(good->base_z_rms));
   EXPECT_TRUE(good->consistent) << good->text();
+  int base_points = 0;
+  for (const auto& p : good->points) base_points += p.model == "base";
+  EXPECT_EQ(base_points, 15);
   auto bad = confirm_on_simulator(*rep, emulator(), ds, biased);
   ASSERT_TRUE(bad.ok());
   EXPECT_FALSE(bad->consistent) << bad->text();

@@ -5,6 +5,11 @@
 //
 // The design is the Halton sequence (bases 2, 3, 5, 7, 11, ...; index 1 first): a design
 // of n points is the first n of a larger one, so a design grows without discarding runs.
+// Beside it, an optional base line: points -1, -2, ... on the base model's own slice
+// (every input but adhesion and speed at its base value, the loop's null hypothesis),
+// adhesion by the van der Corput sequence in base 2 and the feeders' speed in base 3, so
+// it grows the same way. A space-filling design leaves that slice at the edge of its
+// ranges (rolling resistance 0 is the range's bound), where an emulator is least sure.
 #include "dem/loop/dataset.hpp"
 #include "dem/loop/simulator.hpp"
 #include "dem/types.hpp"
@@ -54,7 +59,7 @@ double radical_inverse(std::uint64_t index, std::uint32_t base);
 
 struct EmulatorRun {
   Experiment experiment = Experiment::kRepose;
-  int point = 0;  // 1-based Halton index
+  int point = 0;  // 1-based Halton index; -j: the j-th point of the base line
   std::uint64_t seed = 0;
   ParamMap params;  // the inputs' values at the point
   // "succeeded" (observables set), "failed" (the run did not give a number: blow-up,
@@ -75,6 +80,7 @@ struct EmulatorData {
   std::vector<EmulatorInput> inputs;
   std::vector<Experiment> experiments;
   int points = 0;
+  int base_line = 0;  // points on the base model's slice (point -1 .. -base_line)
   std::vector<std::uint64_t> seeds;
   ParamMap fixed_params;  // --set values held in every run
   OptionMap fixed_options;

@@ -113,11 +113,13 @@ struct EmulatorLoopReport {
 
 // The chosen model run on the simulator the emulator stands in for (the DEM through
 // demd), at its fitted points: per moisture level, every experiment (and speed) the
-// dataset measures there, at `seeds`. At most `max_runs` runs: fewer seeds first, then
-// fewer levels (said in `note`). Per observable the discrepancy
+// dataset measures there, at `seeds`; when a term was added, the base model at its
+// fitted points too (the decision's other side). At most `max_runs` runs: fewer seeds
+// first, then fewer levels, an even share per model (said in `note`). Per observable the discrepancy
 // z = (simulated mean - emulator mean) / sqrt(emulator latent variance + the simulated
 // mean's own variance).
 struct ConfirmationPoint {
+  std::string model;  // "final" (the chosen model) or "base" (the model it was preferred to)
   double moisture_pct = 0;
   std::string experiment, observable;
   double rps = kNan;
@@ -128,8 +130,9 @@ struct ConfirmationPoint {
 struct Confirmation {
   int runs = 0;
   std::vector<ConfirmationPoint> points;
-  double z_rms = kNan;
-  bool consistent = false;  // z_rms < 2: the emulator holds where the decision was made
+  double z_rms = kNan;       // at the chosen model's points
+  double base_z_rms = kNan;  // at the base model's, when a term was added (NaN otherwise)
+  bool consistent = false;   // both below 2: the emulator holds where the decision was made
   std::string note;
   nlohmann::json to_json() const;
   std::string text() const;

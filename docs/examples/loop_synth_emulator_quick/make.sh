@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# The worked examples of docs/examples/loop_synth_emulator_quick/README.md: datasets made
+# with the DEM at `quick` (two seeds per point, the lab's measurement noise), then the
+# loop on the shipped emulator, the chosen model confirmed on the DEM.
+# Needs a demd with the emulator imported (data/emulators/README.md); stored runs are
+# reused, so rerunning it after a stop continues where it stopped.
+# Usage: make.sh c|d|a|b [--confirm]
+set -euo pipefail
+case="${1:?usage: make.sh c|d|a|b [--confirm]}"
+confirm="${2:-}"
+common=(--preset quick --moisture 4,8,12,16,20 --observables repose_angle_deg,porosity,alpha_short --replicates 2)
+case "$case" in
+  c) name=ex_c_null; synth=(--seed 13) ;;                                        # nothing hidden
+  d) name=ex_d_bump; synth=(--seed 13 --distort alpha_short:moisture_bump:0.3) ;;  # outside every candidate
+  a) name=ex_a_rolling; synth=(--seed 11 --term rolling_friction=0.2) ;;          # hidden rolling resistance
+  b) name=ex_b_wall; synth=(--seed 12                                             # wall adhesion, its own law
+       --term wall_adhesion_force=4:2e-7,8:3.557e-7,12:6.325e-7,16:1.125e-6,20:2e-6) ;;
+  *) echo "make.sh: unknown case '$case' (c, d, a or b)" >&2; exit 2 ;;
+esac
+demctl --timeout 60000 synth --out "$name.csv" --truth "${name}_truth.json" "${common[@]}" "${synth[@]}" \
+  --import "$name"
+loop=(--emulator quick --json "$name.report.json" --text "$name.report.txt")
+[[ "$confirm" == --confirm ]] && loop+=(--confirm --confirm-runs 10)
+demctl --timeout 60000 loop "$name" "${loop[@]}"
