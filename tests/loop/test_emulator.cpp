@@ -248,7 +248,7 @@ TEST(Emulator, TheShippedFileIsValid) {
   ASSERT_TRUE(d.ok()) << d.error().to_string();
   EXPECT_TRUE(check_emulator(*d).ok());
   EXPECT_EQ(d->preset, "quick");
-  EXPECT_EQ(d->points * d->seeds.size() * d->experiments.size(), d->runs.size());
+  EXPECT_EQ((d->points + d->base_line) * d->seeds.size() * d->experiments.size(), d->runs.size());
   auto em = Emulator::fit(*d);
   ASSERT_TRUE(em.ok()) << em.error().to_string();
   if (d->physics_version != kPhysicsVersion)
