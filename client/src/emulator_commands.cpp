@@ -193,18 +193,28 @@ void print_summary(const loop::EmulatorData& d, const loop::Emulator* em, Format
   if (em == nullptr) return;
   Table t;
   t.header = {"experiment", "observable", "points", "runs", "sim_sd", "loo_rmse", "loo_rmse/sim_sd", "floor",
-              "loo_z_rms", "coverage95"};
+              "loo_z_rms", "coverage95", "bias"};
   for (const auto& o : em->observables()) {
     const bool human = f == Format::kTable;
     auto show = [&](double v) { return human ? fixed4(v) : number(v); };
     t.rows.push_back({std::string(loop::experiment_name(o.experiment)), o.observable, std::to_string(o.points),
                       std::to_string(o.runs), show(o.sim_sd_median), show(o.loo_rmse), show(o.loo_rmse_in_sim_sd),
-                      show(o.loo_floor_in_sim_sd), show(o.loo_z_rms), show(o.loo_coverage95)});
+                      show(o.loo_floor_in_sim_sd), show(o.loo_z_rms), show(o.loo_coverage95), "-"});
+  }
+  for (const auto& o : em->observables()) {
+    if (o.line_points == 0) continue;
+    const bool human = f == Format::kTable;
+    auto show = [&](double v) { return human ? fixed4(v) : number(v); };
+    t.rows.push_back({std::string(loop::experiment_name(o.experiment)), o.observable + " [base line]",
+                      std::to_string(o.line_points), "-", "-", show(o.line_loo_rmse), show(o.line_loo_rmse_in_sim_sd),
+                      "-", show(o.line_loo_z_rms), "-", show(o.line_loo_bias)});
   }
   std::cout << render(t, f == Format::kJson ? Format::kCsv : f);
   std::cerr << "leave-one-point-out at the full fit's hyperparameters: loo_rmse/sim_sd is the error of a point's "
                "replicate mean in units of one run's simulation noise (floor: what a perfect emulator scores, the "
-               "mean's own noise); loo_z_rms near 1 and coverage95 near 0.95 mean its error bars are honest\n";
+               "mean's own noise); loo_z_rms near 1 and coverage95 near 0.95 mean its error bars are honest; "
+               "[base line] rows: the same over the base model's slice alone, with the mean residual (DEM - "
+               "emulator)\n";
 }
 
 Result<loop::EmulatorData> read_file(const std::string& path) {

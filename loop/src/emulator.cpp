@@ -75,7 +75,7 @@ Result<Emulator> Emulator::fit(const EmulatorData& data) {
     const int d = static_cast<int>(inputs.size());
     // Per point and observable: the succeeded replicates.
     std::map<std::string, std::map<int, std::vector<double>>> values;
-    std::map<int, ParamMap> where;
+    std::map<int, ParamMap> where;  // point -> its inputs (base-line points are negative)
     for (const auto& r : data.runs) {
       if (r.experiment != e || r.state != "succeeded") continue;
       where[r.point] = r.params;
@@ -94,8 +94,10 @@ Result<Emulator> Emulator::fit(const EmulatorData& data) {
       std::vector<Eigen::VectorXd> rep_u;
       std::vector<double> rep_logvar;
       std::vector<int> rep_nu;
+      std::vector<int> point_of;
       int i = 0;
       for (const auto& [point, vals] : by_point) {
+        point_of.push_back(point);
         x.row(i) = oe.unit(where[point]).transpose();
         double mean = 0;
         for (double v : vals) mean += v;
@@ -156,6 +158,22 @@ Result<Emulator> Emulator::fit(const EmulatorData& data) {
       oe.loo_floor_in_sim_sd = std::sqrt(floor2 / n);
       oe.loo_z_rms = std::sqrt(z2 / n);
       oe.loo_coverage95 = static_cast<double>(covered) / n;
+      double line_se = 0, line_se_sim = 0, line_z2 = 0, line_sum = 0;
+      for (int k = 0; k < n; ++k) {
+        if (point_of[static_cast<size_t>(k)] > 0) continue;
+        const double r = y(k) - loo_mean(k);
+        line_se += r * r;
+        line_se_sim += (r / sds[static_cast<size_t>(k)]) * (r / sds[static_cast<size_t>(k)]);
+        line_z2 += r * r / loo_var(k);
+        line_sum += r;
+        ++oe.line_points;
+      }
+      if (oe.line_points > 0) {
+        oe.line_loo_rmse = std::sqrt(line_se / oe.line_points);
+        oe.line_loo_rmse_in_sim_sd = std::sqrt(line_se_sim / oe.line_points);
+        oe.line_loo_z_rms = std::sqrt(line_z2 / oe.line_points);
+        oe.line_loo_bias = line_sum / oe.line_points;
+      }
       em.obs_.push_back(std::move(oe));
     }
   }
@@ -222,13 +240,18 @@ Result<std::vector<SimOutcome>> EmulatorSimulator::evaluate(const SimRequest& re
 nlohmann::json EmulatorSimulator::describe() const {
   const auto& d = em_.data();
   nlohmann::json errors = nlohmann::json::array();
-  for (const auto& o : em_.observables())
+  auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
+  for (const auto& o : em_.observables()) {
     errors.push_back({{"experiment", std::string(experiment_name(o.experiment))},
                       {"observable", o.observable},
                       {"points", o.points},
                       {"loo_rmse", o.loo_rmse},
                       {"loo_rmse_in_sim_sd", o.loo_rmse_in_sim_sd},
                       {"loo_z_rms", o.loo_z_rms}});
+    if (o.line_points > 0)
+      errors.back()["base_line"] = {{"points", o.line_points}, {"loo_rmse", num(o.line_loo_rmse)},
+                                    {"loo_z_rms", num(o.line_loo_z_rms)}, {"bias", num(o.line_loo_bias)}};
+  }
   return {{"simulator", "emulator of the DEM (reduced model: a Gaussian process over a fixed design of DEM runs)"},
           {"emulator", d.name},
           {"preset", d.preset},

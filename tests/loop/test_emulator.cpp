@@ -127,6 +127,37 @@ EmulatorData simulated(int points, int replicates, std::uint64_t rng_seed, doubl
   return d;
 }
 
+// With a base line, the error table also scores the base model's slice alone (its points
+// counted, their LOO error, z and mean residual); a design without one has none.
+TEST(Emulator, TheErrorTableScoresTheBaseLineOnItsOwn) {
+  EmulatorData d = design(30, {"adhesion_force", "rolling_friction"});
+  d.experiments = {Experiment::kRepose};
+  d.base_line = 6;
+  d.physics_version = "p";
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> z;
+  for (auto run : d.design_runs(Experiment::kRepose)) {
+    const double u0 = (std::log10(run.params["adhesion_force"]) + 8) / (std::log10(2e-6) + 8);
+    const double u1 = run.params["rolling_friction"] / 0.4;
+    run.state = "succeeded";
+    run.physics_version = "p";
+    run.observables["repose_angle_deg"] = truth(u0, u1) + 0.3 * z(rng);
+    d.runs.push_back(run);
+  }
+  auto em = Emulator::fit(d);
+  ASSERT_TRUE(em.ok()) << em.error().to_string();
+  const auto* o = em->find(Experiment::kRepose, "repose_angle_deg");
+  ASSERT_NE(o, nullptr);
+  EXPECT_EQ(o->points, 36);
+  EXPECT_EQ(o->line_points, 6);
+  EXPECT_TRUE(std::isfinite(o->line_loo_rmse));
+  EXPECT_TRUE(std::isfinite(o->line_loo_bias));
+  EXPECT_LT(o->line_loo_z_rms, 3.0);
+  const auto plain = Emulator::fit(simulated(10, 2, 7));
+  ASSERT_TRUE(plain.ok());
+  EXPECT_EQ(plain->find(Experiment::kRepose, "repose_angle_deg")->line_points, 0);
+}
+
 TEST(Emulator, FileRoundTripKeepsEveryRunBitForBit) {
   const auto d = simulated(10, 2, 7);
   auto back = emulator_from_json(nlohmann::json::parse(to_json(d).dump()));

@@ -49,6 +49,11 @@ struct ObservableEmulator {
   double loo_z_rms = kNan;         // RMS of residual / LOO predictive sd: 1 when calibrated
   double loo_coverage95 = kNan;    // share of points within +-1.96 LOO predictive sd
   double sim_sd_median = kNan;     // median sigma_sim over the design's points
+  // The same leave-one-point-out figures over the base line's points alone (the base
+  // model's slice, emulator_file.hpp), and their mean residual (DEM - emulator): whether
+  // the emulator holds where the loop's null model lives. NaN without base-line points.
+  int line_points = 0;
+  double line_loo_rmse = kNan, line_loo_rmse_in_sim_sd = kNan, line_loo_z_rms = kNan, line_loo_bias = kNan;
 
   Eigen::VectorXd unit(const ParamMap& params) const;  // inputs -> unit cube (clamped)
   struct Prediction {
