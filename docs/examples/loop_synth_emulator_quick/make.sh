@@ -17,8 +17,11 @@ case "$case" in
        --term wall_adhesion_force=4:2e-7,8:3.557e-7,12:6.325e-7,16:1.125e-6,20:2e-6) ;;
   *) echo "make.sh: unknown case '$case' (c, d, a or b)" >&2; exit 2 ;;
 esac
-demctl --timeout 60000 synth --out "$name.csv" --truth "${name}_truth.json" "${common[@]}" "${synth[@]}" \
-  --import "$name"
+# The dataset is made and stored once; a rerun (say with --confirm) decides on the stored one.
+if ! demctl dataset "$name" > /dev/null 2>&1; then
+  demctl --timeout 60000 synth --out "$name.csv" --truth "${name}_truth.json" "${common[@]}" "${synth[@]}" \
+    --import "$name"
+fi
 loop=(--emulator quick --json "$name.report.json" --text "$name.report.txt")
 [[ "$confirm" == --confirm ]] && loop+=(--confirm --confirm-runs 10)
 demctl --timeout 60000 loop "$name" "${loop[@]}"
