@@ -370,6 +370,17 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
   rep.preflight.push_back("the adhesion scaling exponent (area 2 .. volume 3, the Bond number's law) is not testable "
                           "here: at one model size (preset " + data.preset + ") it rescales the adhesion, which the "
                           "base model fits freely per level; it needs emulators at two sizes or a given adhesion map");
+  {
+    // Where the null model lives: scored by the emulator's base line, or said to be unscored.
+    std::string line;
+    for (const auto& oe : em.observables())
+      if (oe.line_points > 0)
+        line += (line.empty() ? "" : "; ") + oe.observable + " LOO z-RMS " + fmt(oe.line_loo_z_rms, 3) +
+                ", mean residual " + fmt(oe.line_loo_bias, 3) + " over " + std::to_string(oe.line_points) + " points";
+    rep.preflight.push_back(line.empty() ? "the emulator has no points on the base model's slice (no base line): "
+                                           "there it extrapolates, so a term it adds needs --confirm on the DEM"
+                                         : "the emulator on the base model's slice (its base line): " + line);
+  }
   if (!terms.empty())
     rep.preflight.push_back(
       used_levels >= 3 && n > used_levels + 2

@@ -256,8 +256,13 @@ TEST(EmulatorLoop, PreflightSaysWhenNoTermCanBeTested) {
   ASSERT_TRUE(rep.ok());
   EXPECT_TRUE(rep->terms.empty());
   bool said = false;
-  for (const auto& p : rep->preflight) said |= p.find("no term can be tested") != std::string::npos;
+  bool unscored_slice = false;  // this emulator has no base line: the report says its slice is extrapolated
+  for (const auto& p : rep->preflight) {
+    said |= p.find("no term can be tested") != std::string::npos;
+    unscored_slice |= p.find("no base line") != std::string::npos;
+  }
   EXPECT_TRUE(said);
+  EXPECT_TRUE(unscored_slice);
   // One row, one adhesion: met by construction, so neither "base_sufficient" nor a term.
   EXPECT_EQ(rep->verdict, "not_testable") << rep->conclusion;
   // A row beyond what the emulator's adhesion range reaches is a finding, not a fit.
