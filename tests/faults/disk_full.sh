@@ -10,10 +10,17 @@ demctl=$2
 work=$(mktemp -d)
 mnt=$work/disk
 mkdir -p "$mnt"
+# The test's verdict is its own: a killed demd is waited for, so the tmpfs is no longer
+# busy when it is unmounted, and a cleanup that still fails does not fail the test.
 cleanup() {
-  [ -n "${pid:-}" ] && kill -9 "$pid" 2>/dev/null || true
+  local rc=$?
+  if [ -n "${pid:-}" ]; then
+    kill -9 "$pid" 2>/dev/null || true
+    wait "$pid" 2>/dev/null || true
+  fi
   umount "$mnt" 2>/dev/null || true
-  rm -rf "$work"
+  rm -rf "$work" 2>/dev/null || true
+  exit "$rc"
 }
 trap cleanup EXIT
 if [ "$(id -u)" != 0 ] || ! mount -t tmpfs -o size=1m tmpfs "$mnt" 2>/dev/null; then
