@@ -5,6 +5,7 @@
 #include <cmath>
 #include <map>
 #include <random>
+#include <set>
 #include <sstream>
 #include <tuple>
 
@@ -882,12 +883,17 @@ Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& rep, const E
   auto res = sim.evaluate(req);
   if (!res.ok()) return res.error();
   out.runs = static_cast<int>(wants.size() * seeds.size());
+  // Scored on what the decision used: the dataset's own observables (a bulk density and
+  // the porosity it came from, or alpha and a feed rate, are one measurement, not two).
+  std::set<std::string> measured;
+  for (const auto& m : ds.rows) measured.insert(m.observable);
   std::vector<double> z2(models.size(), 0.0);
   std::vector<int> nz(models.size(), 0);
+  std::vector<std::map<std::string, std::pair<double, int>>> signed_z(models.size());  // sum z, count
   for (size_t i = 0; i < wants.size(); ++i) {
     const auto& fit = *models[static_cast<size_t>(wants[i].model)];
     for (const auto& oe : em.observables()) {
-      if (oe.experiment != wants[i].e) continue;
+      if (oe.experiment != wants[i].e || !measured.count(oe.observable)) continue;
       auto it = (*res)[i].find(oe.observable);
       if (it == (*res)[i].end()) continue;
       ConfirmationPoint cp;
@@ -906,13 +912,40 @@ Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& rep, const E
                             ? it->second.std_error
                             : std::sqrt(p.sim_var / std::max(1, it->second.replicates));
       cp.z = (cp.simulated_mean - cp.emulator_mean) / std::sqrt(p.latent_var + cp.simulated_se * cp.simulated_se);
-      if (std::isfinite(cp.z)) z2[static_cast<size_t>(wants[i].model)] += cp.z * cp.z, ++nz[static_cast<size_t>(wants[i].model)];
+      if (std::isfinite(cp.z)) {
+        const size_t k = static_cast<size_t>(wants[i].model);
+        z2[k] += cp.z * cp.z, ++nz[k];
+        auto& sz = signed_z[k][oe.observable];
+        sz.first += cp.z, ++sz.second;
+      }
       out.points.push_back(cp);
     }
   }
+  // Consistent when, for each model, the z's scatter as they should (chi-square p >= 0.01)
+  // and no observable is off to one side (its summed z, Bonferroni over observables): a
+  // bias a few points share is what an emulator's extrapolation looks like.
   out.z_rms = nz[0] > 0 ? std::sqrt(z2[0] / nz[0]) : kNan;
   if (models.size() > 1) out.base_z_rms = nz[1] > 0 ? std::sqrt(z2[1] / nz[1]) : kNan;
-  out.consistent = std::isfinite(out.z_rms) && out.z_rms < 2 && (models.size() == 1 || !(out.base_z_rms >= 2));
+  out.consistent = nz[0] > 0;
+  for (size_t k = 0; k < models.size(); ++k) {
+    if (nz[k] == 0) continue;
+    const double p = chi_square_sf(z2[k], nz[k]);
+    if (p < 0.01) {
+      out.consistent = false;
+      out.disagreements.push_back(std::string(k == 0 ? "chosen" : "base") + " model: chi2 " + fmt(z2[k], 3) + " on " +
+                                  std::to_string(nz[k]) + " points, p " + fmt(p, 2));
+    }
+    for (const auto& [obs, sz] : signed_z[k]) {
+      const double t = sz.first / std::sqrt(static_cast<double>(sz.second));
+      const double p_bias = std::erfc(std::abs(t) / std::sqrt(2.0));  // two-sided
+      if (p_bias < 0.01 / static_cast<double>(signed_z[k].size())) {
+        out.consistent = false;
+        out.disagreements.push_back(std::string(k == 0 ? "chosen" : "base") + " model: " + obs + " off to one side (mean z " +
+                                    fmt(sz.first / sz.second, 3) + " over " + std::to_string(sz.second) + " points, p " +
+                                    fmt(p_bias, 2) + ")");
+      }
+    }
+  }
   return out;
 }
 
@@ -926,7 +959,8 @@ nlohmann::json Confirmation::to_json() const {
                    {"simulated_mean", num(p.simulated_mean)}, {"simulated_se", num(p.simulated_se)},
                    {"replicates", p.replicates}, {"z", num(p.z)}});
   return {{"runs", runs},          {"points", pts},           {"z_rms", num(z_rms)},
-          {"base_z_rms", num(base_z_rms)}, {"consistent", consistent}, {"note", note}};
+          {"base_z_rms", num(base_z_rms)}, {"consistent", consistent}, {"disagreements", disagreements},
+          {"note", note}};
 }
 
 std::string Confirmation::text() const {
@@ -947,6 +981,7 @@ std::string Confirmation::text() const {
     << (consistent ? "the emulator holds where the decision was made"
                    : "the emulator and the DEM disagree here: rebuild the emulator with more points before trusting the decision")
     << (note.empty() ? "" : " (" + note + ")") << "\n";
+  for (const auto& d : disagreements) s << "    " << d << "\n";
   return s.str();
 }
 

@@ -114,7 +114,7 @@ struct EmulatorLoopReport {
 // The chosen model run on the simulator the emulator stands in for (the DEM through
 // demd), at its fitted points: per moisture level, every experiment (and speed) the
 // dataset measures there, at `seeds`; when a term was added, the base model at its
-// fitted points too (the decision's other side). At most `max_runs` runs: fewer seeds
+// fitted points too (the decision's other side). Scored on the dataset's own observables. At most `max_runs` runs: fewer seeds
 // first, then fewer levels, an even share per model (said in `note`). Per observable the discrepancy
 // z = (simulated mean - emulator mean) / sqrt(emulator latent variance + the simulated
 // mean's own variance).
@@ -132,7 +132,10 @@ struct Confirmation {
   std::vector<ConfirmationPoint> points;
   double z_rms = kNan;       // at the chosen model's points
   double base_z_rms = kNan;  // at the base model's, when a term was added (NaN otherwise)
-  bool consistent = false;   // both below 2: the emulator holds where the decision was made
+  // Per model: the z's scatter as they should (chi-square p >= 0.01) and no observable is
+  // off to one side (summed z, Bonferroni over observables): the emulator holds there.
+  bool consistent = false;
+  std::vector<std::string> disagreements;  // what failed, as sentences
   std::string note;
   nlohmann::json to_json() const;
   std::string text() const;
