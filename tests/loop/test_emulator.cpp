@@ -108,8 +108,9 @@ TEST(Emulator, RefusesUnknownOrMisorderedInputs) {
 double truth(double u0, double u1) { return 20 + 8 * std::sin(2.5 * u0) + 4 * u1 * u1; }
 double noise_sd(double u0) { return 1 + 2 * u0; }
 
-EmulatorData simulated(int points, int replicates, std::uint64_t rng_seed, double truth_scale = 1.0) {
+EmulatorData simulated(int points, int replicates, std::uint64_t rng_seed, double truth_scale = 1.0, int base_line = 0) {
   EmulatorData d = design(points, {"adhesion_force", "rolling_friction"});
+  d.base_line = base_line;
   d.experiments = {Experiment::kRepose};
   d.seeds.clear();
   for (int s = 1; s <= replicates; ++s) d.seeds.push_back(static_cast<std::uint64_t>(s));
@@ -130,20 +131,7 @@ EmulatorData simulated(int points, int replicates, std::uint64_t rng_seed, doubl
 // With a base line, the error table also scores the base model's slice alone (its points
 // counted, their LOO error, z and mean residual); a design without one has none.
 TEST(Emulator, TheErrorTableScoresTheBaseLineOnItsOwn) {
-  EmulatorData d = design(30, {"adhesion_force", "rolling_friction"});
-  d.experiments = {Experiment::kRepose};
-  d.base_line = 6;
-  d.physics_version = "p";
-  std::mt19937_64 rng(5);
-  std::normal_distribution<double> z;
-  for (auto run : d.design_runs(Experiment::kRepose)) {
-    const double u0 = (std::log10(run.params["adhesion_force"]) + 8) / (std::log10(2e-6) + 8);
-    const double u1 = run.params["rolling_friction"] / 0.4;
-    run.state = "succeeded";
-    run.physics_version = "p";
-    run.observables["repose_angle_deg"] = truth(u0, u1) + 0.3 * z(rng);
-    d.runs.push_back(run);
-  }
+  const EmulatorData d = simulated(30, 2, 5, 1.0, 6);
   auto em = Emulator::fit(d);
   ASSERT_TRUE(em.ok()) << em.error().to_string();
   const auto* o = em->find(Experiment::kRepose, "repose_angle_deg");
