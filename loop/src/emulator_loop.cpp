@@ -382,9 +382,10 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
                                            "there it extrapolates, so a term it adds needs --confirm on the DEM"
                                          : "the emulator on the base model's slice (its base line): " + line);
   }
+  const bool law_testable = used_levels >= 3 && n > used_levels + 2;  // two values of a law, one more dof
   if (!terms.empty())
     rep.preflight.push_back(
-      used_levels >= 3 && n > used_levels + 2
+      law_testable
           ? "an added term's own moisture law (linear in moisture, two values) is tested against its constant"
           : "an added term's own moisture law is not testable here: it needs 3 or more levels and more rows than "
             "the adhesions + 2");
@@ -473,7 +474,6 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
   const auto mu0 = prob.means(base_term, base), sd0 = prob.sds(base_term, base);
   Term final_term;                // the chosen model's term ("" = base), its law's upper end
   double final_phi_hi = kNan;
-  const bool law_testable = used_levels >= 3 && n > used_levels + 2;
   auto max_lr_of = [&](const std::vector<double>& yy, int* argmax, std::vector<double>* each) {
     const double nll0 = prob.fit(base_term, yy).nll;
     double best = -1;
