@@ -24,6 +24,48 @@ double digamma(double x) {
 // E[log(s^2 / sigma^2)] for a sample variance of nu degrees of freedom: log chi^2_nu / nu.
 double log_chi2_bias(int nu) { return digamma(0.5 * nu) + std::log(2.0 / nu); }
 
+// The maximum-likelihood log-linear variance model: each sample variance s2 of nu
+// degrees of freedom is sigma^2 chi^2_nu / nu, a gamma of shape nu / 2 (McCullagh &
+// Nelder 1989, ch. 8, the gamma GLM with log link), fitted by Fisher scoring from the
+// bias-corrected least squares on log s2. Unlike that least squares, one pair of
+// near-identical replicates cannot drag the fit down by orders of magnitude.
+Eigen::VectorXd fit_log_variance(const Eigen::MatrixXd& h, const Eigen::VectorXd& s2, const Eigen::VectorXd& nu) {
+  const int m = static_cast<int>(h.rows());
+  Eigen::VectorXd t(m);
+  for (int k = 0; k < m; ++k)
+    t(k) = std::log(std::max(s2(k), 1e-300)) - log_chi2_bias(static_cast<int>(nu(k)));
+  Eigen::VectorXd beta = h.colPivHouseholderQr().solve(t);
+  auto loglik = [&](const Eigen::VectorXd& b) {
+    const Eigen::VectorXd eta = h * b;
+    double l = 0;
+    for (int k = 0; k < m; ++k) l -= 0.5 * nu(k) * (eta(k) + s2(k) * std::exp(-eta(k)));
+    return l;
+  };
+  const Eigen::MatrixXd w_h = (0.5 * nu).asDiagonal() * h;
+  const Eigen::MatrixXd info = h.transpose() * w_h;  // expected information, fixed for this link
+  double l = loglik(beta);
+  for (int it = 0; it < 100; ++it) {
+    const Eigen::VectorXd eta = h * beta;
+    Eigen::VectorXd r(m);
+    for (int k = 0; k < m; ++k) r(k) = s2(k) * std::exp(-eta(k)) - 1;
+    const Eigen::VectorXd step = info.ldlt().solve(w_h.transpose() * r);
+    double f = 1;  // halved until the likelihood rises
+    Eigen::VectorXd next = beta + step;
+    double l_next = loglik(next);
+    while (!(l_next >= l) && f > 1e-6) {
+      f *= 0.5;
+      next = beta + f * step;
+      l_next = loglik(next);
+    }
+    if (!(l_next >= l)) break;
+    const bool done = (next - beta).lpNorm<Eigen::Infinity>() < 1e-10;
+    beta = next;
+    l = l_next;
+    if (done) break;
+  }
+  return beta;
+}
+
 double median(std::vector<double> v) {
   if (v.empty()) return kNan;
   std::sort(v.begin(), v.end());
@@ -118,19 +160,30 @@ Result<Emulator> Emulator::fit(const EmulatorData& data) {
         ++i;
       }
       oe.points = n;
-      // Noise model: with at least 3 points per coefficient, log variance linear in the
-      // inputs; else a constant. Either way corrected for E[log chi^2_nu / nu].
+      // Noise model: log variance linear in the inputs where there are 3 replicated points
+      // per coefficient, else in the adhesion alone (the noise that varies most: a
+      // cohesive heap scatters ten times a free-flowing one), else a constant.
       const int m = static_cast<int>(rep_u.size());
       if (m == 0) continue;  // no replicates: the noise is unknown, and with it the error table
-      const bool slopes = m >= 3 * (d + 1);
-      Eigen::MatrixXd h(m, slopes ? d + 1 : 1);
-      Eigen::VectorXd t(m);
+      std::vector<int> slope_of;  // the inputs whose slope is fitted
+      if (m >= 3 * (d + 1)) {
+        for (int k = 0; k < d; ++k) slope_of.push_back(k);
+      } else if (m >= 6 && inputs.front().param == "adhesion_force") {
+        slope_of.push_back(0);
+      }
+      const int q = 1 + static_cast<int>(slope_of.size());
+      Eigen::MatrixXd h(m, q);
+      Eigen::VectorXd s2(m), nu(m);
       for (int k = 0; k < m; ++k) {
         h(k, 0) = 1;
-        if (slopes) h.row(k).tail(d) = rep_u[static_cast<size_t>(k)].transpose();
-        t(k) = rep_logvar[static_cast<size_t>(k)] - log_chi2_bias(rep_nu[static_cast<size_t>(k)]);
+        for (int j = 1; j < q; ++j) h(k, j) = rep_u[static_cast<size_t>(k)](slope_of[static_cast<size_t>(j - 1)]);
+        s2(k) = std::exp(rep_logvar[static_cast<size_t>(k)]);
+        nu(k) = rep_nu[static_cast<size_t>(k)];
       }
-      oe.noise.coef = h.colPivHouseholderQr().solve(t);
+      const Eigen::VectorXd beta = fit_log_variance(h, s2, nu);
+      oe.noise.coef = Eigen::VectorXd::Zero(d + 1);
+      oe.noise.coef(0) = beta(0);
+      for (int j = 1; j < q; ++j) oe.noise.coef(1 + slope_of[static_cast<size_t>(j - 1)]) = beta(j);
       oe.noise.points = m;
       Eigen::VectorXd noise_var(n);
       std::vector<double> sds;

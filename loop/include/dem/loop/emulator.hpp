@@ -25,11 +25,11 @@
 namespace dem::loop {
 
 // Simulation noise of one (experiment, observable) as a function of the inputs:
-// log sigma^2 linear in the unit-cube inputs, fitted to the replicates' sample
-// variances (bias-corrected for log chi^2); a constant where too few points have
-// replicates for the slope.
+// log sigma^2 linear in the unit-cube inputs, fitted by maximum likelihood to the
+// replicates' sample variances; in the adhesion alone, or a constant, where too few
+// points have replicates for every slope.
 struct NoiseModel {
-  Eigen::VectorXd coef;  // [intercept, slopes...] of log sigma^2; slopes empty: constant
+  Eigen::VectorXd coef;  // [intercept, slopes...] of log sigma^2 (a slope not fitted is 0)
   int points = 0;        // points with >= 2 replicates
   double sd_at(const Eigen::VectorXd& u) const;
 };
