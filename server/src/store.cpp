@@ -405,6 +405,35 @@ Status copy_result(sql::Db& db, int64_t to, int64_t from) {
   return {};
 }
 
+// The stored run a job can be answered from instead of computed: the first original
+// (not itself answered from another) that succeeded with the same spec and physics
+// version. One statement for submission and claim, so the two agree on what a twin is.
+class StoredTwin {
+ public:
+  explicit StoredTwin(sql::Db& db)
+      : st_(db,
+            "SELECT id FROM jobs WHERE spec_hash = ? AND physics_version = ? AND physics_version != '' "
+            "AND state = 'SUCCEEDED' AND cached_from_job_id IS NULL ORDER BY id LIMIT 1") {}
+
+  Result<std::optional<int64_t>> find(const std::string& spec_hash, const std::string& physics_version) {
+    st_.reset();
+    st_.bind(1, spec_hash).bind(2, physics_version);
+    if (st_.step()) return std::optional<int64_t>(st_.col_int(0));
+    if (st_.failed()) return db_error(st_);
+    return std::optional<int64_t>();
+  }
+
+ private:
+  Stmt st_;
+};
+
+// A job answered from its stored twin: the twin's results, series and provenance, and
+// the audit event that says where they came from.
+Status answer_from_twin(sql::Db& db, int64_t id, int64_t twin, int64_t now, const std::string& note) {
+  if (auto o = copy_result(db, id, twin); !o.ok()) return o;
+  return add_event(db, id, now, "SUCCEEDED", 0, "answered from job " + std::to_string(twin) + note);
+}
+
 v1::Sweep row_to_sweep(const Stmt& st) {
   v1::Sweep s;
   s.set_id(st.col_int(0));
@@ -566,10 +595,7 @@ Result<SubmitOutcome> Store::submit(const std::optional<NewSweep>& sweep, const 
     out.sweep_id = db_->last_insert_rowid();
   }
 
-  Stmt cache(*db_,
-             "SELECT id FROM jobs WHERE spec_hash = ? AND physics_version = ? AND physics_version != '' "
-             "AND state = 'SUCCEEDED' "
-             "AND cached_from_job_id IS NULL ORDER BY id LIMIT 1");
+  StoredTwin twin(*db_);
   Stmt ins(*db_,
            "INSERT INTO jobs(sweep_id, kind, state, priority, owner_id, tag, sweep_point_json, replicate, "
            "spec_json, resolved_spec_json, spec_hash, code_version, seed, rerun, cached_from_job_id, "
@@ -581,10 +607,9 @@ Result<SubmitOutcome> Store::submit(const std::optional<NewSweep>& sweep, const 
   for (const auto& job : jobs) {
     std::optional<int64_t> cached_from;
     if (!options.rerun) {
-      cache.reset();
-      cache.bind(1, job.spec_hash).bind(2, job.physics_version);
-      if (cache.step()) cached_from = cache.col_int(0);
-      if (cache.failed()) return db_error(cache);
+      auto found = twin.find(job.spec_hash, job.physics_version);
+      if (!found.ok()) return found.error();
+      cached_from = *found;
     }
     json point = json::object();
     for (const auto& [k, v] : job.sweep_point) point[k] = v;
@@ -602,11 +627,7 @@ Result<SubmitOutcome> Store::submit(const std::optional<NewSweep>& sweep, const 
     if (!ins.run()) return db_error(ins);
     const int64_t id = db_->last_insert_rowid();
     if (cached_from) {
-      if (auto o = copy_result(*db_, id, *cached_from); !o.ok()) return o.error();
-      if (auto o = add_event(*db_, id, now, "SUCCEEDED", 0,
-                             "answered from job " + std::to_string(*cached_from));
-          !o.ok())
-        return o.error();
+      if (auto o = answer_from_twin(*db_, id, *cached_from, now, ""); !o.ok()) return o.error();
     } else {
       ++queued_new;
       if (auto o = add_event(*db_, id, now, "QUEUED", 0, "submitted"); !o.ok()) return o.error();
@@ -830,9 +851,7 @@ Result<std::optional<ClaimedJob>> Store::claim_next(std::vector<int64_t>* answer
            "q.physics_version = '' OR NOT EXISTS (SELECT 1 FROM jobs r WHERE r.spec_hash = q.spec_hash "
            "AND r.physics_version = q.physics_version AND r.state = 'RUNNING')) "
            "ORDER BY cluster_job_id != '' DESC, priority DESC, id ASC LIMIT 1");
-  Stmt cache(*db_,
-             "SELECT id FROM jobs WHERE spec_hash = ? AND physics_version = ? AND state = 'SUCCEEDED' "
-             "AND cached_from_job_id IS NULL ORDER BY id LIMIT 1");
+  StoredTwin twin(*db_);
   const int64_t now = now_unix_ms();
   for (;;) {
     sel.reset();
@@ -846,25 +865,20 @@ Result<std::optional<ClaimedJob>> Store::claim_next(std::vector<int64_t>* answer
     c.attempt = static_cast<int>(sel.col_int(1)) + 1;
     c.cluster_job_id = sel.col_text(3);
     const std::string physics_version = sel.col_text(5);
-    if (sel.col_int(6) == 0 && c.cluster_job_id.empty() && !physics_version.empty()) {
-      cache.reset();
-      cache.bind(1, sel.col_text(4)).bind(2, physics_version);
-      if (cache.step()) {
-        const int64_t from = cache.col_int(0);
+    if (sel.col_int(6) == 0 && c.cluster_job_id.empty()) {
+      auto found = twin.find(sel.col_text(4), physics_version);
+      if (!found.ok()) return found.error();
+      if (*found) {
         Stmt up(*db_,
                 "UPDATE jobs SET state = 'SUCCEEDED', cached_from_job_id = ?, finished_unix_ms = ?, "
                 "progress_fraction = 1, progress_eta_s = 0 WHERE id = ? AND state = 'QUEUED'");
-        up.bind(1, from).bind(2, now).bind(3, c.id);
+        up.bind(1, **found).bind(2, now).bind(3, c.id);
         if (!up.run()) return db_error(up);
-        if (auto o = copy_result(*db_, c.id, from); !o.ok()) return o.error();
-        if (auto o = add_event(*db_, c.id, now, "SUCCEEDED", 0,
-                               "answered from job " + std::to_string(from) + ", which finished while this one waited");
-            !o.ok())
+        if (auto o = answer_from_twin(*db_, c.id, **found, now, ", which finished while this one waited"); !o.ok())
           return o.error();
         if (answered) answered->push_back(c.id);
         continue;
       }
-      if (cache.failed()) return db_error(cache);
     }
     c.resolved = from_json<v1::JobSpec>(sel.col_text(2));
     Stmt up(*db_,
