@@ -407,6 +407,15 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
       for (size_t l = 0; l < levels.size(); ++l) out.term_values.push_back(prob.phi_at(static_cast<int>(l), t, f));
     out.levels = levels;
     out.log10_adhesion = f.log_f;
+    if (t.param == "wall_adhesion_force") {
+      const auto wall = std::find_if(data.inputs.begin(), data.inputs.end(),
+                                     [](const EmulatorInput& in) { return in.param == "wall_adhesion_force"; });
+      for (size_t l = 0; l < levels.size() && wall != data.inputs.end(); ++l) {
+        const double log_w = f.log_f[l] + prob.phi_at(static_cast<int>(l), t, f);
+        if (std::isfinite(log_w) && (log_w < std::log10(wall->lo) - 1e-9 || log_w > std::log10(wall->hi) + 1e-9))
+          out.clamped_levels.push_back(levels[l]);
+      }
+    }
     out.nll = f.nll;
     out.n = n;
     out.k = used_levels + (t.param.empty() ? 0 : t.law ? 2 : 1);
@@ -464,7 +473,7 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
       }
     const double span = terms[c].hi - terms[c].lo;
     if (s.value <= terms[c].lo + 1e-3 * span || s.value >= terms[c].hi - 1e-3 * span)
-      s.note = "at the bound of the emulator's range: the data ask for more than it covers";
+      s.note = "it sits at the bound of the emulator's range: the data ask for more than it covers";
     s.off_excluded = 2 * (prob.fit_at(terms[c], terms[c].off, y).nll - fits[c].nll) > kProfile95;
     s.power_size = power_size(*term_inputs[c]);
     rep.terms.push_back(s);
@@ -582,6 +591,30 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
         final_fit = lf;
       }
     }
+    // A significant term that still leaves the residual too large for the uncertainties is
+    // not named: one term at a time cannot tell one of several effects from a stand-in for
+    // an effect the candidates lack (measured: a bump in alpha alone was given to the
+    // friction in 14 of 15 known-world datasets), so the residual is called unexplained and
+    // the term reported as the best partial candidate.
+    if (chosen.added) {
+      const EmulatorFit with = describe(final_term_of_family, final_fit, "");
+      const int dof_with = n - with.k;
+      const double chi2_with = with.z_rms * with.z_rms * n;
+      if (dof_with > 0 && chi_square_sf(chi2_with, dof_with) < 0.01) {
+        chosen.added = false;
+        chosen.partial = true;
+        const double span = final_term_of_family.hi - final_term_of_family.lo;
+        const bool pinned = chosen.lo <= final_term_of_family.lo + 1e-3 * span ||
+                            chosen.hi >= final_term_of_family.hi - 1e-3 * span;
+        chosen.note = "it reduces the residual (LR " + fmt(chosen.lr, 3) + ", bootstrap p " + fmt(rep.p_family, 2) +
+                      (chosen.law_added ? ", with its own moisture law" : "") + ") but leaves chi2 " +
+                      fmt(chi2_with) + " on " + std::to_string(dof_with) +
+                      " dof: it is one of several effects, or stands in for one the candidates lack" +
+                      (pinned ? " (its interval runs to the bound of the emulator's range, " + fmt(chosen.lo) +
+                                    " .. " + fmt(chosen.hi) + ", as a stand-in's does)"
+                              : "");
+      }
+    }
     if (chosen.added) {
       rep.final_model = describe(final_term_of_family, final_fit,
                                  "base + " + chosen.term + (chosen.law_added ? " (its own moisture law)" : ""));
@@ -663,7 +696,7 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
   const double p_final = dof_final > 0 ? chi_square_sf(chi2_final, dof_final) : 1.0;
   if (added) {
     const auto& s = *std::find_if(rep.terms.begin(), rep.terms.end(), [](const TermScore& t) { return t.added; });
-    rep.verdict = p_final >= 0.01 ? "term_added" : "partly_explained";
+    rep.verdict = "term_added";  // a term that left the residual too large was not added
     c << "Added " << s.term << " = " << fmt(s.value) << " (95 % profile interval " << fmt(s.lo) << " .. " << fmt(s.hi)
       << ", off value " << fmt(s.off) << " excluded): LR " << fmt(s.lr) << ", bootstrap p over the " << terms.size()
       << " candidates " << fmt(rep.p_family) << "."
@@ -675,11 +708,15 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
                             " against the constant, bootstrap p " + fmt(s.law_p, 2) + ")."
                       : "")
       << " Fitted z-RMS " << fmt(rep.base.z_rms) << " -> "
-      << fmt(rep.final_model.z_rms) << "."
-      << (p_final >= 0.01 ? ""
-                          : " The residual is still too large for the uncertainties (chi2 " + fmt(chi2_final) + " on " +
-                                std::to_string(dof_final) + " dof): partly explained.")
-      << (s.note.empty() ? "" : " The term sits " + s.note + ".");
+      << fmt(rep.final_model.z_rms) << " (chi2 " << fmt(chi2_final) << " on " << dof_final << " dof, p "
+      << fmt(p_final, 2) << ")."
+      << (s.note.empty() ? "" : " Note: " + s.note + ".");
+    if (!rep.final_model.clamped_levels.empty()) {
+      c << " Its wall adhesion is held at the emulator's bound at";
+      for (size_t i = 0; i < rep.final_model.clamped_levels.size(); ++i)
+        c << (i ? ", " : " ") << fmt(rep.final_model.clamped_levels[i]) << " %";
+      c << ": the model asks for more than the emulator covers there.";
+    }
   } else if (dof <= 0) {
     // As many rows as adhesions: the base model meets every row it can reach, so only a
     // level whose adhesion sits at the emulator's bound leaves a residual, and the data
@@ -715,7 +752,12 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     rep.verdict = "unexplained";
     c << "Unexplained: the base model's residual is too large for the uncertainties (chi2 " << fmt(chi2) << " on "
       << dof << " dof, p " << fmt(p_fit, 2) << ") and no candidate term explains it"
-      << (terms.empty() ? " (none could be tested)." : " significantly.");
+      << (terms.empty() ? " (none could be tested)."
+          : std::any_of(rep.terms.begin(), rep.terms.end(), [](const TermScore& t) { return t.partial; })
+              ? "."
+              : " significantly.");
+    for (const auto& t : rep.terms)
+      if (t.partial) c << " The best candidate, " << t.term << ", is not named: " << t.note << ".";
   }
   rep.conclusion = c.str();
   rep.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -737,7 +779,7 @@ nlohmann::json EmulatorLoopReport::to_json() const {
                                                                               : json(nullptr)}});
     return json{{"label", f.label}, {"term", f.term},
                 {"term_value", std::isfinite(f.term_value) ? json(f.term_value) : json(nullptr)},
-                {"term_law", f.term_law}, {"term_values", f.term_values},
+                {"term_law", f.term_law}, {"term_values", f.term_values}, {"clamped_levels", f.clamped_levels},
                 {"adhesion", adh}, {"nll", f.nll}, {"n", f.n}, {"k", f.k}, {"z_rms", f.z_rms}, {"rows", rows}};
   };
   auto num = [](double v) { return std::isfinite(v) ? json(v) : json(nullptr); };
@@ -746,7 +788,7 @@ nlohmann::json EmulatorLoopReport::to_json() const {
     terms_j.push_back({{"term", t.term}, {"off", t.off}, {"value", num(t.value)}, {"lo", num(t.lo)}, {"hi", num(t.hi)},
                        {"off_excluded", t.off_excluded}, {"lr", num(t.lr)}, {"p_value", num(t.p_value)},
                        {"power", num(t.power)}, {"power_size", num(t.power_size)}, {"added", t.added},
-                       {"note", t.note}, {"law_tested", t.law_tested}, {"law_added", t.law_added},
+                       {"note", t.note}, {"partial", t.partial}, {"law_tested", t.law_tested}, {"law_added", t.law_added},
                        {"law_lo_value", num(t.law_lo_value)}, {"law_hi_value", num(t.law_hi_value)},
                        {"law_lr", num(t.law_lr)}, {"law_p", num(t.law_p)},
                        {"heldout", {{"rows", t.heldout.rows}, {"lpd", num(t.heldout.lpd)}, {"z_rms", num(t.heldout.z_rms)}}}});
@@ -781,7 +823,7 @@ std::string EmulatorLoopReport::text() const {
     std::snprintf(buf, sizeof buf, "  %-20s %-10s [%-8s, %-8s]  %-6s %-7s %-6s %s@%s%s\n", t.term.c_str(),
                   fmt(t.value).c_str(), fmt(t.lo).c_str(), fmt(t.hi).c_str(), fmt(t.off).c_str(), fmt(t.lr).c_str(),
                   fmt(t.p_value, 2).c_str(), fmt(t.power, 2).c_str(), fmt(t.power_size, 3).c_str(),
-                  t.added ? "  ADDED" : "");
+                  t.added ? "  ADDED" : t.partial ? "  PARTIAL (not named: see the verdict)" : "");
     s << buf;
   }
   for (const auto& t : terms)

@@ -5,6 +5,7 @@
 // true term and no false one. Every figure is counted over 50 datasets.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -25,6 +26,9 @@ struct Hidden {
   double wall_ratio_log = 0;  // log10 of wall adhesion over particle adhesion
   double wall_ratio_log_driest = kNan;  // set: the ratio's own moisture law, from this at 4 % to wall_ratio_log at 20 %
   double friction_pp = 0.36;  // the base value
+  // No candidate has it: alpha raised by this fraction at the middle moisture, a Gaussian
+  // bump a sixth of the moisture span wide (demctl synth --distort alpha_short:moisture_bump).
+  double alpha_bump = 0;
 };
 
 // The heap: adhesion, rolling resistance and friction raise the angle; porosity rises with
@@ -89,6 +93,7 @@ Dataset dataset(const Hidden& h, std::uint64_t seed) {
       m.moisture_pct = 4 + 4 * l;
       m.observable = obs;
       m.value = world(obs, f, h.mu_r, fw, h.friction_pp) + u * z(rng);
+      if (m.observable == "alpha_short") m.value *= 1 + h.alpha_bump * std::exp(-std::pow((l - 2) / (4.0 / 6), 2));
       m.uncertainty = u;
       m.rps = 0.8;
       m.row = static_cast<int>(ds.rows.size()) + 2;
@@ -99,9 +104,13 @@ Dataset dataset(const Hidden& h, std::uint64_t seed) {
 }
 
 // Which candidates the loop added, over `trials` datasets of one world.
-// `laws`: how often the added term's own moisture law was adopted as well.
+// `laws`: how often the added term's own moisture law was adopted as well; `clamped`: how
+// often the chosen model's wall adhesion was held at the emulator's bound at the wettest level;
+// `partial`: which significant term was not added because the residual stayed too large.
 std::map<std::string, int> added_terms(const Hidden& h, int trials, std::uint64_t first_seed, int* verdict_base = nullptr,
-                                       int* laws = nullptr, int bootstrap = 39) {
+                                       int* laws = nullptr, int bootstrap = 39, int* clamped = nullptr,
+                                       int* unexplained = nullptr,
+                                       std::map<std::string, int>* partial = nullptr) {
   EmulatorLoopOptions o;
   o.bootstrap = bootstrap;
   o.heldout = false;  // scored in test_emulator_loop.cpp; here only the decision is counted
@@ -115,9 +124,13 @@ std::map<std::string, int> added_terms(const Hidden& h, int trials, std::uint64_
     if (!rep.ok()) continue;
     for (const auto& term : rep->terms) {
       if (term.added) ++added[term.term];
+      if (partial && term.partial) ++(*partial)[term.term];
       if (laws && term.law_added) ++*laws;
     }
     if (verdict_base) *verdict_base += rep->verdict == "base_sufficient";
+    if (unexplained) *unexplained += rep->verdict == "unexplained";
+    const auto& held = rep->final_model.clamped_levels;
+    if (clamped) *clamped += std::find(held.begin(), held.end(), 20.0) != held.end();
   }
   return added;
 }
@@ -137,8 +150,9 @@ TEST(EmulatorLoopCandidates, NothingHiddenAddsNothing) {
 
 // One hidden candidate at a realistic size: named in at least 80 % of the datasets
 // (power), another candidate chosen in at most 10 %.
-void expect_named(const char* term, const Hidden& h, std::uint64_t first_seed, int* laws = nullptr) {
-  const auto added = added_terms(h, kTrials, first_seed, nullptr, laws);
+void expect_named(const char* term, const Hidden& h, std::uint64_t first_seed, int* laws = nullptr,
+                  int* clamped = nullptr) {
+  const auto added = added_terms(h, kTrials, first_seed, nullptr, laws, 39, clamped);
   const int right = added.count(term) ? added.at(term) : 0;
   int wrong = 0;
   for (const auto& [t, n] : added)
@@ -158,10 +172,14 @@ TEST(EmulatorLoopCandidates, HiddenRollingResistanceIsNamed) {
 TEST(EmulatorLoopCandidates, HiddenWallAdhesionIsNamed) {
   Hidden h;
   h.wall_ratio_log = std::log10(20.0);
-  int laws = 0;
-  expect_named("wall_adhesion_force", h, 100, &laws);
+  int laws = 0, clamped = 0;
+  expect_named("wall_adhesion_force", h, 100, &laws, &clamped);
   std::printf("a constant wall ratio given a moisture law: %d of %d\n", laws, kTrials);
   EXPECT_LE(laws, kTrials / 10) << "the moisture-law test's false-positive rate above 0.1";
+  // At the wettest level 20x the particles' adhesion is past the emulator's 2e-6 N (the
+  // data hold it there too): the report says the model asks for more than it covers.
+  std::printf("wall adhesion held at the emulator's bound at the wettest level: %d of %d\n", clamped, kTrials);
+  EXPECT_GE(clamped, kTrials * 7 / 10);
 }
 
 TEST(EmulatorLoopCandidates, HiddenFrictionIsNamed) {
@@ -170,20 +188,25 @@ TEST(EmulatorLoopCandidates, HiddenFrictionIsNamed) {
   expect_named("friction_pp", h, 100);
 }
 
-// Two effects at once, outside the one-term model class: a true term is named, no false
-// one, and the verdict never says the base model suffices.
+// Two effects at once, outside the one-term model class: a true term is named (added, or
+// as the partial candidate of a residual called unexplained), no false one, and the verdict
+// never says the base model suffices.
 TEST(EmulatorLoopCandidates, TwoHiddenEffectsNameATrueTermAndNoFalseOne) {
   Hidden both;
   both.mu_r = 0.2;
   both.wall_ratio_log = 1.0;
   int base = 0;
-  const auto added = added_terms(both, kTrials, 300, &base);
+  std::map<std::string, int> partial;
+  auto added = added_terms(both, kTrials, 300, &base, nullptr, 39, nullptr, nullptr, &partial);
+  for (const auto& [t, k] : partial) added[t] += k;  // a true term named, added or as the partial one
   const int true_terms = (added.count("rolling_friction") ? added.at("rolling_friction") : 0) +
                          (added.count("wall_adhesion_force") ? added.at("wall_adhesion_force") : 0);
   const int false_terms = added.count("friction_pp") ? added.at("friction_pp") : 0;
-  std::printf("hidden rolling + wall adhesion: a true term added %d times, friction_pp %d times, base_sufficient %d "
-              "of %d\n",
-              true_terms, false_terms, base, kTrials);
+  int partials = 0;
+  for (const auto& [t, k] : partial) partials += k;
+  std::printf("hidden rolling + wall adhesion: a true term named %d times (as the partial candidate of an "
+              "unexplained residual %d), friction_pp %d times, base_sufficient %d of %d\n",
+              true_terms, partials, false_terms, base, kTrials);
   EXPECT_GE(true_terms, kTrials * 8 / 10);
   EXPECT_LE(false_terms, kTrials / 10);
   EXPECT_LE(base, kTrials / 10);
@@ -206,6 +229,26 @@ TEST(EmulatorLoopCandidates, AWallAdhesionWithItsOwnMoistureLawIsNamedWithIt) {
   // Measured 13 of 30 (2026-12-21): the per-level adhesion absorbs much of a law that only
   // the feeder's alpha sees, one row per level; the power is what it is at this size.
   EXPECT_GE(laws, kLawTrials * 3 / 10);
+}
+
+// An effect no candidate has (alpha 60 % up at the middle moisture, as case d of
+// docs/examples/loop_synth_emulator_quick at twice its size, which this world's noise needs to
+// see it): not given to a candidate, called unexplained. (Before a partial term was held
+// back, the friction, which lowers alpha, took it in 14 of 15 datasets, "partly explained".)
+TEST(EmulatorLoopCandidates, AnEffectNoCandidateHasIsNotGivenToOne) {
+  Hidden bump;
+  bump.alpha_bump = 0.6;
+  int unexplained = 0;
+  std::map<std::string, int> partial;
+  const auto added = added_terms(bump, kTrials, 700, nullptr, nullptr, 39, nullptr, &unexplained, &partial);
+  int any = 0, partials = 0;
+  for (const auto& [t, k] : added) any += k;
+  for (const auto& [t, k] : partial) partials += k;
+  std::printf("alpha bumped 60 %% at the middle moisture: a term added %d times, unexplained %d of %d (a partial "
+              "candidate reported in %d)\n",
+              any, unexplained, kTrials, partials);
+  EXPECT_LE(any, kTrials / 10);
+  EXPECT_GE(unexplained, kTrials * 8 / 10);
 }
 
 }  // namespace

@@ -4,7 +4,7 @@
 # loop on the shipped emulator, the chosen model confirmed on the DEM.
 # Needs a demd with the emulator imported (data/emulators/README.md); stored runs are
 # reused, so rerunning it after a stop continues where it stopped.
-# Usage: make.sh c|d|a|b [--confirm]
+# Usage: make.sh c|d|a|b [--confirm]   (CONFIRM_RUNS=N: the DEM runs of --confirm, 10 unless set)
 set -euo pipefail
 case="${1:?usage: make.sh c|d|a|b [--confirm]}"
 confirm="${2:-}"
@@ -23,5 +23,5 @@ if ! demctl dataset "$name" > /dev/null 2>&1; then
     --import "$name"
 fi
 loop=(--emulator quick --json "$name.report.json" --text "$name.report.txt")
-[[ "$confirm" == --confirm ]] && loop+=(--confirm --confirm-runs 10)
+[[ "$confirm" == --confirm ]] && loop+=(--confirm --confirm-runs "${CONFIRM_RUNS:-10}")
 demctl --timeout 60000 loop "$name" "${loop[@]}"

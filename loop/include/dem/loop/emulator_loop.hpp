@@ -51,6 +51,9 @@ struct EmulatorFit {
   bool term_law = false;            // the term follows its own moisture law: term_values differ per level
   std::vector<double> term_values;  // the term at each level (empty for the base model)
   std::vector<double> levels, log10_adhesion;
+  // Levels whose wall adhesion (the particles' times the term's ratio) lies outside the
+  // emulator's range and was held at its bound: there the model asks for more than it covers.
+  std::vector<double> clamped_levels;
   double nll = kNan;                // negative log likelihood (the constant left out)
   int n = 0, k = 0;
   double z_rms = kNan;              // fitted rows, residual / sqrt(u^2 + emulator variance)
@@ -76,6 +79,9 @@ struct TermScore {
   double power = kNan;     // share of datasets simulated with the term at `power_size` where it is added
   double power_size = kNan;
   bool added = false;
+  // Significant, but the residual stays too large for the uncertainties with it: one of
+  // several effects, or a stand-in for one the candidates lack; not added.
+  bool partial = false;
   std::string note;
   // Once added: its own moisture law (linear in moisture, so monotone), tested against
   // the constant by a parametric bootstrap from the fitted constant-term model.
@@ -101,9 +107,10 @@ struct EmulatorLoopReport {
   double critical_lr = kNan;              // the bootstrap (1 - significance) quantile
   double false_positive_rate = kNan;      // measured on power_datasets null datasets
   std::vector<CrossPrediction> cross;
-  // "term_added" (and the residual consistent with the uncertainties), "partly_explained"
-  // (a term added, the residual still too large), "base_sufficient", "unexplained",
-  // "not_testable" (no more rows than adhesions: the base model fits them by construction).
+  // "term_added" (and the residual consistent with the uncertainties), "base_sufficient",
+  // "unexplained" (a significant term that leaves the residual too large is reported as
+  // partial, not added), "not_testable" (no more rows than adhesions: the base model fits
+  // them by construction).
   std::string verdict;
   std::string conclusion;
   double wall_s = 0;
