@@ -55,14 +55,19 @@ bool job_matches(const v1::Job& job, const loop::EmulatorRun& run, const std::st
   return true;
 }
 
-Result<std::vector<v1::Job>> jobs_with_tag(Connection& c, const std::string& tag) {
+// `gone_away`, if given, is set when the server could not be reached or went down mid-call.
+Result<std::vector<v1::Job>> jobs_with_tag(Connection& c, const std::string& tag, bool* gone_away = nullptr) {
   std::vector<v1::Job> out;
   v1::ListJobsRequest req;
   req.set_tag(tag);
   const auto st = list_all_jobs(c.stub, [&c] { return c.context(true); }, req, out);
+  if (gone_away)
+    *gone_away = st.error_code() == grpc::StatusCode::UNAVAILABLE || st.error_code() == grpc::StatusCode::CANCELLED;
   if (!st.ok()) return Error{Error::Code::kIo, "server", st.error_message()};
   return out;
 }
+
+constexpr double kReconnectS = 900;  // how long a build waits for a server that went away
 
 bool active(v1::JobState s) { return s == v1::JOB_STATE_QUEUED || s == v1::JOB_STATE_RUNNING; }
 
@@ -310,13 +315,28 @@ int emulator_build(Connection& c, const EmulatorBuildOptions& o) {
   int last_done = -1;
   BatchProgress progress;
   std::map<loop::Experiment, std::map<RunKey, v1::Job>> matched;
+  double away_since_s = -1;  // the server unreachable since (s after the start); -1: reachable
   for (bool submitted = !o.submit;;) {
     int total = 0, done = 0;
-    bool submitted_now = false;
+    bool submitted_now = false, away = false;
     std::vector<v1::Job> design_jobs;  // for the progress line
     for (auto e : d.experiments) {
       const auto runs = d.design_runs(e);
-      auto jobs = jobs_with_tag(c, tag_of(d.name, e));
+      bool gone = false;
+      auto jobs = jobs_with_tag(c, tag_of(d.name, e), &gone);
+      if (!jobs.ok() && gone && submitted && o.wait) {
+        // Once the design is submitted its jobs are stored: a restarted server goes on with them.
+        const double now_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+        if (away_since_s < 0) {
+          away_since_s = now_s;
+          std::cerr << "demctl: emulator " << d.name << ": server unreachable (" << jobs.error().message
+                    << "), waiting up to " << kReconnectS << " s for it\n";
+        }
+        if (now_s - away_since_s <= kReconnectS) {
+          away = true;
+          break;
+        }
+      }
       if (!jobs.ok()) return std::cerr << "demctl: " << jobs.error().message << "\n", kExitJobFailed;
       matched[e] = match_jobs(*jobs, runs, d.preset);
       for (const auto& [key, job] : matched[e]) design_jobs.push_back(job);
@@ -343,6 +363,11 @@ int emulator_build(Connection& c, const EmulatorBuildOptions& o) {
         submitted_now = true;
       }
     }
+    if (away) {
+      std::this_thread::sleep_for(std::chrono::seconds(10));
+      continue;
+    }
+    away_since_s = -1;
     submitted = true;
     if (submitted_now) continue;  // list again: the new jobs now match
     progress.update(design_jobs, std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());

@@ -19,6 +19,11 @@ namespace {
 
 constexpr double kResourceWaitS = 600;  // how long a full queue is waited out before giving up
 
+// A server shutting down cancels the calls in flight; a stopped one is unavailable.
+bool gone_away(const grpc::Status& st) {
+  return st.error_code() == grpc::StatusCode::UNAVAILABLE || st.error_code() == grpc::StatusCode::CANCELLED;
+}
+
 // Shortest text that reads back as the same double: equal values give equal specs and
 // so equal spec hashes, which is what lets the database answer a repeated point.
 std::string number_text(double v) {
@@ -174,14 +179,37 @@ Status ServerSimulator::wait(const std::vector<Submitted>& sweeps, const std::st
   int last_done = -1;
   const auto started = std::chrono::steady_clock::now();
   BatchProgress progress;  // done/running/queued and an ETA from the jobs' own progress
+  bool away = false;        // the server unreachable, since away_since
+  auto away_since = started;
   for (;;) {
     std::vector<v1::Job> jobs;
+    grpc::Status failed;
     for (const auto& s : sweeps) {
       v1::ListJobsRequest lr;
       lr.set_sweep_id(s.sweep_id);
-      if (const auto st = list_all_jobs(stub_, context_, lr, jobs); !st.ok())
-        return from_status(st, "following sweep " + std::to_string(s.sweep_id));
+      if (const auto st = list_all_jobs(stub_, context_, lr, jobs); !st.ok()) {
+        failed = st;
+        if (!gone_away(st)) return from_status(st, "following sweep " + std::to_string(s.sweep_id));
+        break;
+      }
     }
+    if (!failed.ok()) {
+      const auto now = std::chrono::steady_clock::now();
+      if (!away) {
+        away = true;
+        away_since = now;
+        if (opt_.progress)
+          *opt_.progress << "loop: server unreachable (" << failed.error_message() << "), waiting up to "
+                         << opt_.reconnect_s << " s for it; its jobs are stored\n";
+      }
+      if (std::chrono::duration<double>(now - away_since).count() > opt_.reconnect_s)
+        return from_status(failed, "following the batch (server unreachable for " +
+                                       std::to_string(static_cast<int>(opt_.reconnect_s)) + " s)");
+      std::this_thread::sleep_for(std::chrono::duration<double>(opt_.poll_s));
+      continue;
+    }
+    if (away && opt_.progress) *opt_.progress << "loop: server back, following the batch again\n";
+    away = false;
     progress.update(jobs, std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
     if (opt_.progress && progress.done() != last_done) {
       *opt_.progress << "loop: " << (stage.empty() ? "batch" : stage) << ": " << progress.line(0) << "\n";

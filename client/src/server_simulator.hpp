@@ -24,6 +24,9 @@ struct ServerSimulatorOptions {
   std::string tag;      // every job's tag, e.g. "loop potato"; the stage is appended
   int priority = 0;
   double poll_s = 1.0;
+  // How long a server that went away (a restart, a dropped connection) is waited for
+  // while following a batch: its jobs are stored, so the batch goes on when it is back.
+  double reconnect_s = 900;
   std::ostream* progress = nullptr;  // one line per change of the done count
 };
 

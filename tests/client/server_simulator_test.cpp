@@ -4,7 +4,10 @@
 // warning instead of failing the batch.
 #include "server_simulator.hpp"
 
+#include <chrono>
 #include <cmath>
+#include <sstream>
+#include <thread>
 
 #include "test_support.hpp"
 
@@ -86,6 +89,52 @@ TEST_F(ServerSimulatorTest, MeansOverSeedsReuseAndFailedRunsLeftOut) {
   EXPECT_TRUE(std::isnan((*b)[0].at("repose_angle_deg").std_error));
   EXPECT_TRUE((*b)[1].empty());
   EXPECT_NE(sim_->warnings().back().find("refused"), std::string::npos) << sim_->warnings().back();
+}
+
+// The server restarted while a batch runs (demd stopped and started again on the same
+// database): the simulator waits for it, follows the stored jobs to the end and returns
+// every run, where it used to stop with "following sweep: CANCELLED".
+TEST(ServerSimulatorRestart, FollowsTheBatchThroughAServerRestart) {
+  TempDir dir;
+  server::ServerConfig c;
+  c.db_path = dir.file("restart.db");
+  c.listen = "127.0.0.1:0";
+  c.workers = 1;
+  c.progress_interval_s = 0.05;
+  c.max_particles = 100000;
+  c.plaintext = c.no_auth = true;
+  auto first = server::DemServer::start(c, std::make_unique<FakeExecutor>(1.0));
+  ASSERT_TRUE(first.ok()) << first.error().to_string();
+  const int port = (*first)->port();
+  auto stub = make_stub("127.0.0.1:" + std::to_string(port));
+  client::ServerSimulatorOptions o;
+  o.preset = "test";
+  o.poll_s = 0.05;
+  o.reconnect_s = 30;
+  std::ostringstream log;
+  o.progress = &log;
+  client::ServerSimulator sim(*stub, [] { return std::make_unique<grpc::ClientContext>(); }, o);
+  loop::SimRequest req;
+  req.seeds = {1, 2};
+  for (double f : {1e-7, 2e-7}) {
+    loop::SimPoint p;
+    p.experiment = loop::Experiment::kRepose;
+    p.params = {{"adhesion_force", f}, {"sim_time", 0.3}};  // 0.3 s a run on the fake
+    req.points.push_back(p);
+  }
+  Result<std::vector<loop::SimOutcome>> out = std::vector<loop::SimOutcome>{};
+  std::thread follower([&] { out = sim.evaluate(req); });
+  std::this_thread::sleep_for(std::chrono::milliseconds(400));
+  first->reset();  // the server goes away with jobs queued and one running
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  c.listen = "127.0.0.1:" + std::to_string(port);
+  auto second = server::DemServer::start(c, std::make_unique<FakeExecutor>(1.0));
+  ASSERT_TRUE(second.ok()) << second.error().to_string();
+  follower.join();
+  ASSERT_TRUE(out.ok()) << out.error().to_string() << "\n" << log.str();
+  ASSERT_EQ(out->size(), 2u);
+  for (const auto& point : *out) EXPECT_EQ(point.at("repose_angle_deg").replicates, 2);
+  EXPECT_NE(log.str().find("server unreachable"), std::string::npos) << log.str();
 }
 
 }  // namespace
