@@ -4,9 +4,9 @@
 # loop on the shipped emulator, the chosen model confirmed on the DEM.
 # Needs a demd with the emulator imported (data/emulators/README.md); stored runs are
 # reused, so rerunning it after a stop continues where it stopped.
-# Usage: make.sh c|d|a|b [--confirm]   (CONFIRM_RUNS=N: the DEM runs of --confirm, 10 unless set)
+# Usage: make.sh c|d|a|b|e [--confirm]   (CONFIRM_RUNS=N: the DEM runs of --confirm, 10 unless set)
 set -euo pipefail
-case="${1:?usage: make.sh c|d|a|b [--confirm]}"
+case="${1:?usage: make.sh c|d|a|b|e [--confirm]}"
 confirm="${2:-}"
 common=(--preset quick --moisture 4,8,12,16,20 --observables repose_angle_deg,porosity,alpha_short --replicates 2)
 case "$case" in
@@ -15,7 +15,9 @@ case "$case" in
   a) name=ex_a_rolling; synth=(--seed 11 --term rolling_friction=0.2) ;;          # hidden rolling resistance
   b) name=ex_b_wall; synth=(--seed 12                                             # wall adhesion, its own law
        --term wall_adhesion_force=4:2e-7,8:3.557e-7,12:6.325e-7,16:1.125e-6,20:2e-6) ;;
-  *) echo "make.sh: unknown case '$case' (c, d, a or b)" >&2; exit 2 ;;
+  e) name=ex_e_cdt; synth=(--seed 14 --term rolling_friction=0.2                  # rolling resistance of another
+       --option rolling_model=cdt) ;;                                             # law (CDT) than the emulator's
+  *) echo "make.sh: unknown case '$case' (c, d, a, b or e)" >&2; exit 2 ;;
 esac
 # The dataset is made and stored once; a rerun (say with --confirm) decides on the stored one.
 if ! demctl dataset "$name" > /dev/null 2>&1; then
