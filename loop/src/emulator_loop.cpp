@@ -542,11 +542,24 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
 
     // The decision's false-positive rate and each term's power on this design.
     if (o.power_datasets > 0) {
+      // The whole rule, as on the data: significant, and the term's fit consistent with the
+      // uncertainties (a term that leaves the residual too large is not added; below).
+      auto adds = [&](const std::vector<double>& yy, int* arg) {
+        if (!(max_lr_of(yy, arg, nullptr) > rep.critical_lr)) return false;
+        const Term& t = terms[static_cast<size_t>(*arg)];
+        const Fit f = prob.fit(t, yy);
+        const auto mu = prob.means(t, f), sd = prob.sds(t, f);
+        double chi2_t = 0;
+        for (size_t i = 0; i < yy.size(); ++i) chi2_t += (yy[i] - mu[i]) * (yy[i] - mu[i]) / (sd[i] * sd[i]);
+        const int dof_t = n - used_levels - 1;
+        return dof_t <= 0 || chi_square_sf(chi2_t, dof_t) >= 0.01;
+      };
       int fp = 0;
 #pragma omp parallel for schedule(dynamic) reduction(+ : fp)
       for (int k = 0; k < o.power_datasets; ++k) {
         const auto yy = draw(mu0, sd0, (o.seed + 7919) * 1000003ULL + static_cast<std::uint64_t>(k));
-        fp += max_lr_of(yy, nullptr, nullptr) > rep.critical_lr;
+        int arg = -1;
+        fp += adds(yy, &arg);
       }
       rep.false_positive_rate = static_cast<double>(fp) / o.power_datasets;
       for (size_t c = 0; c < terms.size(); ++c) {
@@ -558,8 +571,7 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
         for (int k = 0; k < o.power_datasets; ++k) {
           const auto yy = draw(mu, sd, (o.seed + 104729 + c) * 1000003ULL + static_cast<std::uint64_t>(k));
           int arg = -1;
-          const double m = max_lr_of(yy, &arg, nullptr);
-          hits += m > rep.critical_lr && arg == static_cast<int>(c);
+          hits += adds(yy, &arg) && arg == static_cast<int>(c);
         }
         rep.terms[c].power = static_cast<double>(hits) / o.power_datasets;
       }
