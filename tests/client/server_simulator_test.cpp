@@ -14,16 +14,22 @@
 namespace dem::test {
 namespace {
 
+// An in-process demd on a free port of loopback, without TLS or auth.
+server::ServerConfig local_config(const std::string& db_path, int workers) {
+  server::ServerConfig c;
+  c.db_path = db_path;
+  c.listen = "127.0.0.1:0";
+  c.workers = workers;
+  c.progress_interval_s = 0.05;
+  c.max_particles = 100000;
+  c.plaintext = c.no_auth = true;
+  return c;
+}
+
 class ServerSimulatorTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    server::ServerConfig c;
-    c.db_path = dir_.file("sim.db");
-    c.listen = "127.0.0.1:0";
-    c.workers = 2;
-    c.progress_interval_s = 0.05;
-    c.max_particles = 100000;
-    c.plaintext = c.no_auth = true;
+    const server::ServerConfig c = local_config(dir_.file("sim.db"), 2);
     auto srv = server::DemServer::start(c, std::make_unique<FakeExecutor>(0.01));
     ASSERT_TRUE(srv.ok()) << srv.error().to_string();
     server_ = std::move(*srv);
@@ -96,13 +102,7 @@ TEST_F(ServerSimulatorTest, MeansOverSeedsReuseAndFailedRunsLeftOut) {
 // every run, where it used to stop with "following sweep: CANCELLED".
 TEST(ServerSimulatorRestart, FollowsTheBatchThroughAServerRestart) {
   TempDir dir;
-  server::ServerConfig c;
-  c.db_path = dir.file("restart.db");
-  c.listen = "127.0.0.1:0";
-  c.workers = 1;
-  c.progress_interval_s = 0.05;
-  c.max_particles = 100000;
-  c.plaintext = c.no_auth = true;
+  server::ServerConfig c = local_config(dir.file("restart.db"), 1);
   auto first = server::DemServer::start(c, std::make_unique<FakeExecutor>(1.0));
   ASSERT_TRUE(first.ok()) << first.error().to_string();
   const int port = (*first)->port();
