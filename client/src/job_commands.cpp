@@ -610,17 +610,33 @@ int watch_job(Connection& c, int64_t id, FILE* out, v1::Job* final_job) {
   return exit_for_state(last.state());
 }
 
+constexpr double kReconnectS = 900;  // how long `watch` of a sweep waits for a server that went away
+
 int watch_sweep(Connection& c, int64_t sid) {
   const bool tty = isatty(fileno(stderr)) != 0;
   const auto started = std::chrono::steady_clock::now();
   BatchProgress progress;
   int last_done = -1;
+  double away_since_s = -1;  // the server unreachable since (s after the start); -1: reachable
   for (;;) {
     std::vector<v1::Job> jobs;
     v1::ListJobsRequest lr;
     lr.set_sweep_id(sid);
-    if (const auto lst = list_all_jobs(c.stub, [&c] { return c.context(true); }, lr, jobs); !lst.ok())
-      return c.report(lst);
+    if (const auto lst = list_all_jobs(c.stub, [&c] { return c.context(true); }, lr, jobs); !lst.ok()) {
+      // A restart or a dropped connection: the sweep's jobs are stored, so it is waited for.
+      const double now_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+      const bool gone = lst.error_code() == grpc::StatusCode::UNAVAILABLE ||
+                        lst.error_code() == grpc::StatusCode::CANCELLED;
+      if (gone && away_since_s < 0) {
+        away_since_s = now_s;
+        std::cerr << (tty ? "\n" : "") << "demctl: sweep " << sid << ": server unreachable (" << lst.error_message()
+                  << "), waiting up to " << kReconnectS << " s for it\n";
+      }
+      if (!gone || now_s - away_since_s > kReconnectS) return c.report(lst);
+      std::this_thread::sleep_for(std::chrono::seconds(1));
+      continue;
+    }
+    away_since_s = -1;
     if (jobs.empty()) {
       std::cerr << "demctl: no sweep " << sid << " (or it has no jobs)\n";
       return kExitNotFound;
