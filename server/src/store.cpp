@@ -905,7 +905,8 @@ Status Store::update_progress(int64_t id, int attempt, const v1::JobProgress& p)
 }
 
 Result<bool> Store::finish(int64_t id, int attempt, v1::JobState state, const v1::JobError& error,
-                             const v1::JobResult* result, const std::string& event_message) {
+                             const v1::JobResult* result, const std::string& event_message,
+                             std::vector<int64_t>* answered) {
   std::lock_guard lock(mutex_);
   const int64_t now = now_unix_ms();
   Transaction tx(*db_);
@@ -936,12 +937,36 @@ Result<bool> Store::finish(int64_t id, int attempt, v1::JobState state, const v1
     }
   }
   if (auto o = add_event(*db_, id, now, state_name(state), attempt, event_message); !o.ok()) return o.error();
+  if (state == v1::JOB_STATE_SUCCEEDED) {
+    // Its queued duplicates are answered now, whatever their place in the queue: a
+    // duplicate of low priority would otherwise wait behind every other job for a result
+    // that is already stored. Reruns and cluster-held jobs run as asked.
+    Stmt dup(*db_,
+             "SELECT q.id FROM jobs q JOIN jobs d ON d.id = ? WHERE q.state = 'QUEUED' AND q.rerun = 0 "
+             "AND q.cluster_job_id = '' AND q.spec_hash = d.spec_hash AND q.physics_version = d.physics_version "
+             "AND d.physics_version != '' AND d.cached_from_job_id IS NULL ORDER BY q.id");
+    dup.bind(1, id);
+    std::vector<int64_t> twins;
+    while (dup.step()) twins.push_back(dup.col_int(0));
+    if (dup.failed()) return db_error(dup);
+    for (int64_t q : twins) {
+      Stmt up_q(*db_,
+                "UPDATE jobs SET state = 'SUCCEEDED', cached_from_job_id = ?, finished_unix_ms = ?, "
+                "progress_fraction = 1, progress_eta_s = 0 WHERE id = ? AND state = 'QUEUED'");
+      up_q.bind(1, id).bind(2, now).bind(3, q);
+      if (!up_q.run()) return db_error(up_q);
+      if (auto o = answer_from_twin(*db_, q, id, now, ", which finished while this one waited"); !o.ok())
+        return o.error();
+      if (answered) answered->push_back(q);
+    }
+  }
   if (auto o = tx.commit(); !o.ok()) return o.error();
   return true;
 }
 
-Result<bool> Store::finish_succeeded(int64_t id, int attempt, const v1::JobResult& result) {
-  return finish(id, attempt, v1::JOB_STATE_SUCCEEDED, {}, &result, "finished");
+Result<bool> Store::finish_succeeded(int64_t id, int attempt, const v1::JobResult& result,
+                                     std::vector<int64_t>* answered) {
+  return finish(id, attempt, v1::JOB_STATE_SUCCEEDED, {}, &result, "finished", answered);
 }
 
 Result<bool> Store::finish_failed(int64_t id, int attempt, const v1::JobError& error) {

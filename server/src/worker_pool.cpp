@@ -214,12 +214,16 @@ void WorkerPool::run_one(const ClaimedJob& job) {
   }
   const std::string tag = "job " + std::to_string(job.id) + ": ";
   // Stores the outcome once; the caller retries it while the database refuses writes.
+  std::vector<int64_t> answered;  // its queued duplicates, answered from it
   auto store_outcome = [&]() -> Result<bool> {
     Result<bool> stored = false;
     if (result->ok()) {
-      stored = store_.finish_succeeded(job.id, job.attempt, result->value());
+      answered.clear();
+      stored = store_.finish_succeeded(job.id, job.attempt, result->value(), &answered);
       if (stored.ok() && *stored) {
-        log_line(tag + "succeeded");
+        std::string line = tag + "succeeded";
+        if (!answered.empty()) line += ", and answered its " + std::to_string(answered.size()) + " queued duplicate(s)";
+        log_line(line);
         executor_.release(job.id);
         if (!ckpt.empty()) {
           std::error_code ec;
@@ -261,6 +265,8 @@ void WorkerPool::run_one(const ClaimedJob& job) {
     return stored;
   };
   const Result<bool> stored = store_with_retry(tag, store_outcome);
+  if (stored.ok() && *stored)
+    for (int64_t id : answered) publish(id);
   if (!stored.ok()) {
     log_line(tag + "outcome not stored before shutdown (" + stored.error().to_string() +
              "); the job stays RUNNING in the database and is requeued when demd starts again");

@@ -230,7 +230,7 @@ TEST(Store, QueueOrderStaleFinishAndRecovery) {
 
 // The same spec queued twice before either ran (two users, or a pipeline resubmitted
 // while its first sweep still runs) is computed once: the copy waits while the first
-// runs, and is answered from its stored result once it has finished.
+// runs, and is answered from its stored result when it finishes (whatever its priority).
 TEST(Store, AQueuedDuplicateWaitsForItsTwinAndIsAnsweredFromIt) {
   test::TempDir dir;
   auto store = std::move(*Store::open(dir.file("d.db")));
@@ -253,11 +253,23 @@ TEST(Store, AQueuedDuplicateWaitsForItsTwinAndIsAnsweredFromIt) {
   auto* s = r.add_scalars();
   s->set_name("feed_rate_g_s");
   s->set_value(2.5);
-  ASSERT_TRUE(*store->finish_succeeded((*first)->id, (*first)->attempt, r));
+  // A third copy, queued below everything else: answered with the second when the first
+  // succeeds, not when its turn in the queue comes.
+  SubmitOptions low = opt;
+  low.priority = -5;
+  ASSERT_TRUE(store->submit(std::nullopt, {new_job(0.4, "h1")}, low).ok());
+  ASSERT_TRUE(store->submit(std::nullopt, {new_job(0.6, "h3")}, opt).ok());
+  std::vector<int64_t> on_finish;
+  ASSERT_TRUE(*store->finish_succeeded((*first)->id, (*first)->attempt, r, &on_finish));
+  EXPECT_EQ(on_finish.size(), 2u);
   auto after = store->claim_next(&answered);
-  ASSERT_TRUE(after.ok());
-  EXPECT_FALSE(after->has_value());  // nothing left to run: the twin was answered
-  ASSERT_EQ(answered.size(), 1u);
+  ASSERT_TRUE(after.ok() && after->has_value());
+  EXPECT_DOUBLE_EQ((*after)->resolved.params().rps(), 0.6);  // only h3 is left to run
+  auto empty = store->claim_next(&answered);
+  ASSERT_TRUE(empty.ok());
+  EXPECT_FALSE(empty->has_value());
+  EXPECT_TRUE(answered.empty());
+  answered = on_finish;
   const auto twin = store->get_job(answered[0]);
   ASSERT_TRUE(twin.ok());
   EXPECT_EQ(twin->state(), v1::JOB_STATE_SUCCEEDED);
@@ -278,7 +290,7 @@ TEST(Store, AQueuedDuplicateWaitsForItsTwinAndIsAnsweredFromIt) {
     auto again = store->claim_next(&answered);
     ASSERT_TRUE(again.ok() && again->has_value());
   }
-  EXPECT_EQ(answered.size(), 1u);
+  EXPECT_EQ(answered.size(), 2u);
 }
 
 // The cache key is spec hash + physics version: a new commit (code version) with the same

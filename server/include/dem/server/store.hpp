@@ -122,7 +122,9 @@ class Store {
   Status update_progress(int64_t id, int attempt, const v1::JobProgress& progress);
   // The finishers return false (and change nothing) when the job is no longer RUNNING
   // under this attempt, so a stale worker can never finish a job twice.
-  Result<bool> finish_succeeded(int64_t id, int attempt, const v1::JobResult& result);
+  // A success also answers the job's queued duplicates from it (their ids to `answered`).
+  Result<bool> finish_succeeded(int64_t id, int attempt, const v1::JobResult& result,
+                                std::vector<int64_t>* answered = nullptr);
   Result<bool> finish_failed(int64_t id, int attempt, const v1::JobError& error);
   Result<bool> finish_cancelled(int64_t id, int attempt, const std::string& why);
   Result<bool> requeue(int64_t id, int attempt, const std::string& why);
@@ -171,7 +173,8 @@ class Store {
   Status migrate();
   Result<int64_t> owner_id(const std::string& name, int64_t now);
   Result<bool> finish(int64_t id, int attempt, v1::JobState state, const v1::JobError& error,
-                        const v1::JobResult* result, const std::string& event_message);
+                        const v1::JobResult* result, const std::string& event_message,
+                        std::vector<int64_t>* answered = nullptr);
 
   std::mutex mutex_;  // one connection, serialised: SQLite allows one writer anyway
   std::unique_ptr<sql::Db> db_;
