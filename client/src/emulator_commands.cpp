@@ -61,8 +61,7 @@ Result<std::vector<v1::Job>> jobs_with_tag(Connection& c, const std::string& tag
   v1::ListJobsRequest req;
   req.set_tag(tag);
   const auto st = list_all_jobs(c.stub, [&c] { return c.context(true); }, req, out);
-  if (gone_away)
-    *gone_away = st.error_code() == grpc::StatusCode::UNAVAILABLE || st.error_code() == grpc::StatusCode::CANCELLED;
+  if (gone_away) *gone_away = server_gone_away(st);
   if (!st.ok()) return Error{Error::Code::kIo, "server", st.error_message()};
   return out;
 }

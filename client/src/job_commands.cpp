@@ -625,8 +625,7 @@ int watch_sweep(Connection& c, int64_t sid) {
     if (const auto lst = list_all_jobs(c.stub, [&c] { return c.context(true); }, lr, jobs); !lst.ok()) {
       // A restart or a dropped connection: the sweep's jobs are stored, so it is waited for.
       const double now_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-      const bool gone = lst.error_code() == grpc::StatusCode::UNAVAILABLE ||
-                        lst.error_code() == grpc::StatusCode::CANCELLED;
+      const bool gone = server_gone_away(lst);
       if (gone && away_since_s < 0) {
         away_since_s = now_s;
         std::cerr << (tty ? "\n" : "") << "demctl: sweep " << sid << ": server unreachable (" << lst.error_message()

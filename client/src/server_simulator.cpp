@@ -2,6 +2,7 @@
 
 #include "job_pages.hpp"
 #include "output.hpp"
+#include "session.hpp"
 
 #include "dem/server/params_text.hpp"
 
@@ -19,10 +20,6 @@ namespace {
 
 constexpr double kResourceWaitS = 600;  // how long a full queue is waited out before giving up
 
-// A server shutting down cancels the calls in flight; a stopped one is unavailable.
-bool gone_away(const grpc::Status& st) {
-  return st.error_code() == grpc::StatusCode::UNAVAILABLE || st.error_code() == grpc::StatusCode::CANCELLED;
-}
 
 // Shortest text that reads back as the same double: equal values give equal specs and
 // so equal spec hashes, which is what lets the database answer a repeated point.
@@ -189,7 +186,7 @@ Status ServerSimulator::wait(const std::vector<Submitted>& sweeps, const std::st
       lr.set_sweep_id(s.sweep_id);
       if (const auto st = list_all_jobs(stub_, context_, lr, jobs); !st.ok()) {
         failed = st;
-        if (!gone_away(st)) return from_status(st, "following sweep " + std::to_string(s.sweep_id));
+        if (!server_gone_away(st)) return from_status(st, "following sweep " + std::to_string(s.sweep_id));
         break;
       }
     }

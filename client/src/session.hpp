@@ -29,6 +29,10 @@ inline constexpr int kExitExists = 11;           // ALREADY_EXISTS: e.g. a datas
 
 // The exit code of a failed call, and of a job's final state.
 int exit_for(const grpc::Status& st);
+// The server could not be reached or went down mid-call (a restart): worth waiting for.
+inline bool server_gone_away(const grpc::Status& st) {
+  return st.error_code() == grpc::StatusCode::UNAVAILABLE || st.error_code() == grpc::StatusCode::CANCELLED;
+}
 int exit_for_state(v1::JobState s);
 
 // A command's view of the session: the connection and who it runs for.

@@ -434,6 +434,16 @@ Status answer_from_twin(sql::Db& db, int64_t id, int64_t twin, int64_t now, cons
   return add_event(db, id, now, "SUCCEEDED", 0, "answered from job " + std::to_string(twin) + note);
 }
 
+// A QUEUED job answered from its twin, which finished while it waited.
+Status answer_queued_from_twin(sql::Db& db, int64_t id, int64_t twin, int64_t now) {
+  Stmt up(db,
+          "UPDATE jobs SET state = 'SUCCEEDED', cached_from_job_id = ?, finished_unix_ms = ?, "
+          "progress_fraction = 1, progress_eta_s = 0 WHERE id = ? AND state = 'QUEUED'");
+  up.bind(1, twin).bind(2, now).bind(3, id);
+  if (!up.run()) return db_error(up);
+  return answer_from_twin(db, id, twin, now, ", which finished while this one waited");
+}
+
 v1::Sweep row_to_sweep(const Stmt& st) {
   v1::Sweep s;
   s.set_id(st.col_int(0));
@@ -869,13 +879,7 @@ Result<std::optional<ClaimedJob>> Store::claim_next(std::vector<int64_t>* answer
       auto found = twin.find(sel.col_text(4), physics_version);
       if (!found.ok()) return found.error();
       if (*found) {
-        Stmt up(*db_,
-                "UPDATE jobs SET state = 'SUCCEEDED', cached_from_job_id = ?, finished_unix_ms = ?, "
-                "progress_fraction = 1, progress_eta_s = 0 WHERE id = ? AND state = 'QUEUED'");
-        up.bind(1, **found).bind(2, now).bind(3, c.id);
-        if (!up.run()) return db_error(up);
-        if (auto o = answer_from_twin(*db_, c.id, **found, now, ", which finished while this one waited"); !o.ok())
-          return o.error();
+        if (auto o = answer_queued_from_twin(*db_, c.id, **found, now); !o.ok()) return o.error();
         if (answered) answered->push_back(c.id);
         continue;
       }
@@ -950,13 +954,7 @@ Result<bool> Store::finish(int64_t id, int attempt, v1::JobState state, const v1
     while (dup.step()) twins.push_back(dup.col_int(0));
     if (dup.failed()) return db_error(dup);
     for (int64_t q : twins) {
-      Stmt up_q(*db_,
-                "UPDATE jobs SET state = 'SUCCEEDED', cached_from_job_id = ?, finished_unix_ms = ?, "
-                "progress_fraction = 1, progress_eta_s = 0 WHERE id = ? AND state = 'QUEUED'");
-      up_q.bind(1, id).bind(2, now).bind(3, q);
-      if (!up_q.run()) return db_error(up_q);
-      if (auto o = answer_from_twin(*db_, q, id, now, ", which finished while this one waited"); !o.ok())
-        return o.error();
+      if (auto o = answer_queued_from_twin(*db_, q, id, now); !o.ok()) return o.error();
       if (answered) answered->push_back(q);
     }
   }
