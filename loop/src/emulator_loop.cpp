@@ -19,7 +19,20 @@ constexpr int kCoarse = 9;           // grid points before the golden-section re
 constexpr int kGolden = 14;
 constexpr int kLawRounds = 3;        // coordinate-descent rounds of a moisture law's two ends
 constexpr int kLawGrid = 33;
-constexpr double kLog2Pi = 1.8378770664093453;  // log(2 pi), of a Gaussian density         // term values of each level's profile for a moisture law
+constexpr double kLog2Pi = 1.8378770664093453;  // log(2 pi), of a Gaussian density
+// The chi-square p below which residuals are too large for the stated uncertainties: the base
+// model is then not sufficient, and a term whose fit leaves them so is not named.
+constexpr double kResidualLevel = 0.01;
+
+// Whether a chi-square on dof degrees of freedom is consistent with the uncertainties (with no
+// degree of freedom left there is nothing to test).
+bool residual_consistent(double chi2, int dof) { return dof <= 0 || chi_square_sf(chi2, dof) >= kResidualLevel; }
+
+double chi_square_of(const std::vector<double>& y, const std::vector<double>& mu, const std::vector<double>& sd) {
+  double chi2 = 0;
+  for (size_t i = 0; i < y.size(); ++i) chi2 += (y[i] - mu[i]) * (y[i] - mu[i]) / (sd[i] * sd[i]);
+  return chi2;
+}
 
 // A term's size for the power calculation: what a lab would call a clear effect.
 double power_size(const EmulatorInput& in) {
@@ -548,11 +561,7 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
         if (!(max_lr_of(yy, arg, nullptr) > rep.critical_lr)) return false;
         const Term& t = terms[static_cast<size_t>(*arg)];
         const Fit f = prob.fit(t, yy);
-        const auto mu = prob.means(t, f), sd = prob.sds(t, f);
-        double chi2_t = 0;
-        for (size_t i = 0; i < yy.size(); ++i) chi2_t += (yy[i] - mu[i]) * (yy[i] - mu[i]) / (sd[i] * sd[i]);
-        const int dof_t = n - used_levels - 1;
-        return dof_t <= 0 || chi_square_sf(chi2_t, dof_t) >= 0.01;
+        return residual_consistent(chi_square_of(yy, prob.means(t, f), prob.sds(t, f)), n - used_levels - 1);
       };
       int fp = 0;
 #pragma omp parallel for schedule(dynamic) reduction(+ : fp)
@@ -612,7 +621,7 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
       const EmulatorFit with = describe(final_term_of_family, final_fit, "");
       const int dof_with = n - with.k;
       const double chi2_with = with.z_rms * with.z_rms * n;
-      if (dof_with > 0 && chi_square_sf(chi2_with, dof_with) < 0.01) {
+      if (!residual_consistent(chi2_with, dof_with)) {
         chosen.added = false;
         chosen.partial = true;
         const double span = final_term_of_family.hi - final_term_of_family.lo;
@@ -741,7 +750,7 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
         bounded.push_back(fmt(rep.base.levels[i]) + " %");
     }
     // A level at its bound has no adhesion left free: its rows are tested as they stand.
-    if (!bounded.empty() && chi_square_sf(chi2, n) < 0.01) {
+    if (!bounded.empty() && !residual_consistent(chi2, n)) {
       rep.verdict = "unexplained";
       c << "Unexplained: at ";
       for (size_t i = 0; i < bounded.size(); ++i) c << (i ? ", " : "") << bounded[i];
@@ -756,7 +765,7 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
            "data can neither confirm it nor call for a term. More rows per level (another observable, the "
            "feeders' alpha, replicates) are needed.";
     }
-  } else if (p_fit >= 0.01) {
+  } else if (p_fit >= kResidualLevel) {
     rep.verdict = "base_sufficient";
     c << "The base model suffices: its residual is consistent with the uncertainties (chi2 " << fmt(chi2) << " on "
       << dof << " dof, p " << fmt(p_fit, 2) << ") and no candidate improves it significantly.";
@@ -984,7 +993,7 @@ Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& rep, const E
   for (size_t k = 0; k < models.size(); ++k) {
     if (nz[k] == 0) continue;
     const double p = chi_square_sf(z2[k], nz[k]);
-    if (p < 0.01) {
+    if (p < kResidualLevel) {
       out.consistent = false;
       out.disagreements.push_back(std::string(k == 0 ? "chosen" : "base") + " model: chi2 " + fmt(z2[k], 3) + " on " +
                                   std::to_string(nz[k]) + " points, p " + fmt(p, 2));
@@ -992,7 +1001,7 @@ Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& rep, const E
     for (const auto& [obs, sz] : signed_z[k]) {
       const double t = sz.first / std::sqrt(static_cast<double>(sz.second));
       const double p_bias = std::erfc(std::abs(t) / std::sqrt(2.0));  // two-sided
-      if (p_bias < 0.01 / static_cast<double>(signed_z[k].size())) {
+      if (p_bias < kResidualLevel / static_cast<double>(signed_z[k].size())) {
         out.consistent = false;
         out.disagreements.push_back(std::string(k == 0 ? "chosen" : "base") + " model: " + obs + " off to one side (mean z " +
                                     fmt(sz.first / sz.second, 3) + " over " + std::to_string(sz.second) + " points, p " +
