@@ -568,41 +568,65 @@ class DeleteCommand final : public Command {
 
 }  // namespace
 
+constexpr double kReconnectS = 900;  // how long `watch` waits for a server that went away
+
 int watch_job(Connection& c, int64_t id, FILE* out, v1::Job* final_job) {
   const bool tty = isatty(fileno(out)) != 0;
-  auto ctx = c.context(false);
-  v1::WatchJobRequest req;
-  req.set_id(id);
-  auto reader = c.stub.WatchJob(ctx.get(), req);
-  v1::JobEvent ev;
   v1::Job last;
   int last_percent = -1;
   v1::JobState last_state = v1::JOB_STATE_UNSPECIFIED;
-  while (reader->Read(&ev)) {
-    const auto& j = ev.job();
-    last = j;
-    const int percent = static_cast<int>(std::floor(100 * j.progress().fraction()));
-    if (tty) {
-      constexpr int kBar = 30;
-      const int filled = std::clamp(percent * kBar / 100, 0, kBar);
-      std::fprintf(out, "\r\033[Kjob %lld %-9s [%s%s] %3d%%  %s  ETA %s", static_cast<long long>(id),
-                   server::state_name(j.state()).c_str(), std::string(static_cast<size_t>(filled), '#').c_str(),
-                   std::string(static_cast<size_t>(kBar - filled), '.').c_str(), percent,
-                   j.progress().phase().c_str(),
-                   j.state() == v1::JOB_STATE_RUNNING ? duration_text(j.progress().eta_seconds()).c_str() : "-");
-      std::fflush(out);
-    } else if (j.state() != last_state || percent != last_percent) {
-      std::fprintf(out, "job=%lld state=%s progress=%.3f phase=%s eta_s=%s\n", static_cast<long long>(id),
-                   server::state_name(j.state()).c_str(), j.progress().fraction(), j.progress().phase().c_str(),
-                   number(std::round(j.progress().eta_seconds())).c_str());
-      std::fflush(out);
+  // A stream ends with the job's final state, or early when the server goes away (a restart):
+  // the job is stored, so the watch opens a new stream until the server is back.
+  const auto started = std::chrono::steady_clock::now();
+  double away_since_s = -1;  // the server unreachable since (s after the start); -1: reachable
+  for (;;) {
+    auto ctx = c.context(false);
+    v1::WatchJobRequest req;
+    req.set_id(id);
+    auto reader = c.stub.WatchJob(ctx.get(), req);
+    v1::JobEvent ev;
+    while (reader->Read(&ev)) {
+      away_since_s = -1;
+      const auto& j = ev.job();
+      last = j;
+      const int percent = static_cast<int>(std::floor(100 * j.progress().fraction()));
+      if (tty) {
+        constexpr int kBar = 30;
+        const int filled = std::clamp(percent * kBar / 100, 0, kBar);
+        std::fprintf(out, "\r\033[Kjob %lld %-9s [%s%s] %3d%%  %s  ETA %s", static_cast<long long>(id),
+                     server::state_name(j.state()).c_str(), std::string(static_cast<size_t>(filled), '#').c_str(),
+                     std::string(static_cast<size_t>(kBar - filled), '.').c_str(), percent,
+                     j.progress().phase().c_str(),
+                     j.state() == v1::JOB_STATE_RUNNING ? duration_text(j.progress().eta_seconds()).c_str() : "-");
+        std::fflush(out);
+      } else if (j.state() != last_state || percent != last_percent) {
+        std::fprintf(out, "job=%lld state=%s progress=%.3f phase=%s eta_s=%s\n", static_cast<long long>(id),
+                     server::state_name(j.state()).c_str(), j.progress().fraction(), j.progress().phase().c_str(),
+                     number(std::round(j.progress().eta_seconds())).c_str());
+        std::fflush(out);
+      }
+      last_state = j.state();
+      last_percent = percent;
     }
-    last_state = j.state();
-    last_percent = percent;
+    const auto st = reader->Finish();
+    if (st.ok() && server::is_terminal(last.state())) break;
+    if (!st.ok() && !server_gone_away(st)) {
+      if (tty) std::fprintf(out, "\n");
+      return c.report(st);
+    }
+    // Gone away mid-stream (or a stream that ended before the job did): wait and reconnect.
+    const double now_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    if (away_since_s < 0) {
+      away_since_s = now_s;
+      std::fprintf(stderr, "%sdemctl: job %lld: server unreachable (%s), waiting up to %.0f s for it\n",
+                   tty ? "\n" : "", static_cast<long long>(id),
+                   st.ok() ? "the stream ended early" : st.error_message().c_str(), kReconnectS);
+    } else if (now_s - away_since_s > kReconnectS) {
+      return c.report(st.ok() ? grpc::Status(grpc::StatusCode::UNAVAILABLE, "the server did not come back") : st);
+    }
+    std::this_thread::sleep_for(std::chrono::seconds(1));
   }
   if (tty) std::fprintf(out, "\n");
-  const auto st = reader->Finish();
-  if (!st.ok()) return c.report(st);
   if (!last.error().message().empty() && last.state() != v1::JOB_STATE_SUCCEEDED)
     std::fprintf(stderr, "demctl: job %lld %s: %s\n", static_cast<long long>(id),
                  server::state_name(last.state()).c_str(), last.error().message().c_str());
@@ -610,7 +634,6 @@ int watch_job(Connection& c, int64_t id, FILE* out, v1::Job* final_job) {
   return exit_for_state(last.state());
 }
 
-constexpr double kReconnectS = 900;  // how long `watch` of a sweep waits for a server that went away
 
 int watch_sweep(Connection& c, int64_t sid) {
   const bool tty = isatty(fileno(stderr)) != 0;

@@ -3,6 +3,7 @@
 #include <sqlite3.h>
 
 #include <fstream>
+#include <thread>
 #include <tuple>
 
 #include "output.hpp"
@@ -112,6 +113,39 @@ TEST_F(DemctlTest, WatchWhenPipedPrintsPlainLines) {
   EXPECT_EQ(w.code, 0) << w.err;
   EXPECT_EQ(w.out.find('\r'), std::string::npos);  // no redrawn bar in a pipe
   EXPECT_NE(w.out.find("job=" + id + " state=SUCCEEDED progress=1.000"), std::string::npos) << w.out;
+}
+
+// demd restarted while `demctl watch` follows a job (stopped, started again on the same
+// database and port): the watch waits for it and ends with the job's final state, where it
+// used to exit 3 ("unreachable") with the job still running.
+TEST(DemctlWatch, FollowsAJobThroughAServerRestart) {
+  TempDir dir;
+  const std::vector<std::string> common = {"--db", dir.file("w.db"), "--workers", "1", "--fake-wall-per-sim-second",
+                                           "2", "--progress-interval", "0.05", "--insecure"};
+  auto args = [&](const std::string& listen) {
+    auto a = common;
+    a.insert(a.end(), {"--listen", listen});
+    return a;
+  };
+  auto first = std::make_unique<DemdProcess>(DEMD_FAKE_PATH, args("127.0.0.1:0"), dir.file("demd1.log"));
+  const int port = first->wait_for_port(std::chrono::milliseconds(10000));
+  ASSERT_NE(port, 0);
+  const std::string server = "DEM_SERVER=127.0.0.1:" + std::to_string(port) + " ";
+  const auto sub = run_command(server + DEMCTL_PATH + " submit repose --preset test --set sim_time=1", dir.file("e1"));
+  ASSERT_EQ(sub.code, 0) << sub.err;
+  const std::string id = sub.out.substr(0, sub.out.find('\n'));  // 2 s of wall on the fake
+  CommandRun watch;
+  std::thread watcher([&] { watch = run_command(server + DEMCTL_PATH + " watch " + id, dir.file("e2")); });
+  std::this_thread::sleep_for(std::chrono::milliseconds(700));
+  first->signal(SIGTERM);  // the job is running: stored, and resumed by the next server
+  ASSERT_EQ(first->wait_exit(std::chrono::milliseconds(10000)), 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  DemdProcess second(DEMD_FAKE_PATH, args("127.0.0.1:" + std::to_string(port)), dir.file("demd2.log"));
+  ASSERT_EQ(second.wait_for_port(std::chrono::milliseconds(10000)), port);
+  watcher.join();
+  EXPECT_EQ(watch.code, 0) << watch.err;
+  EXPECT_NE(watch.err.find("server unreachable"), std::string::npos) << watch.err;
+  EXPECT_NE(watch.out.find("job=" + id + " state=SUCCEEDED progress=1.000"), std::string::npos) << watch.out;
 }
 
 TEST_F(DemctlTest, SweepResultsCsvAndAlphaJson) {
