@@ -188,6 +188,9 @@ class EmulatorCommand final : public Command {
     build_->add_option("--owner", o_.owner, "who submits (default: $USER)");
     build_->add_option("--priority", o_.priority, "of the runs, -100..100")->check(CLI::Range(-100, 100));
     build_->add_option("--out", o_.out, "also write the emulator file here");
+    build_->add_option("--poll", o_.poll_s, "seconds between looks at the design's jobs while it runs")
+        ->check(CLI::Range(0.05, 600.0))
+        ->capture_default_str();
     build_->add_flag("--no-wait", no_wait_, "submit what is missing, store what is done, return");
     build_->add_flag("--collect-only", no_submit_, "submit nothing: store what the database holds now");
     show_ = sub.add_subcommand("show", "design, runs and leave-one-out error table of an emulator");

@@ -363,7 +363,7 @@ int emulator_build(Connection& c, const EmulatorBuildOptions& o) {
       }
     }
     if (away) {
-      std::this_thread::sleep_for(std::chrono::seconds(10));
+      std::this_thread::sleep_for(std::chrono::duration<double>(o.poll_s));
       continue;
     }
     away_since_s = -1;
@@ -376,7 +376,7 @@ int emulator_build(Connection& c, const EmulatorBuildOptions& o) {
       last_done = done;
     }
     if (!o.wait || done == total) break;
-    std::this_thread::sleep_for(std::chrono::seconds(10));
+    std::this_thread::sleep_for(std::chrono::duration<double>(o.poll_s));
   }
   for (auto e : d.experiments) {
     for (auto run : d.design_runs(e)) {

@@ -27,6 +27,7 @@ struct EmulatorBuildOptions {
   int priority = 0;
   bool wait = true;    // false: submit what is missing and return
   bool submit = true;  // false: collect only (what the database holds now)
+  double poll_s = 10;  // between looks at the design's jobs
   std::string out;     // also write the file here
   std::string command;
 };

@@ -148,6 +148,38 @@ TEST(DemctlWatch, FollowsAJobThroughAServerRestart) {
   EXPECT_NE(watch.out.find("job=" + id + " state=SUCCEEDED progress=1.000"), std::string::npos) << watch.out;
 }
 
+// The same for an emulator build: demd stopped mid-design and started again, the build
+// waits, follows its stored runs and fits the emulator from all of them.
+TEST(DemctlEmulatorBuild, WaitsOutAServerRestart) {
+  TempDir dir;
+  auto args = [&](const std::string& listen) {
+    return std::vector<std::string>{"--db", dir.file("b.db"), "--workers", "2", "--fake-wall-per-sim-second", "2",
+                                    "--progress-interval", "0.05", "--insecure", "--listen", listen};
+  };
+  auto first = std::make_unique<DemdProcess>(DEMD_FAKE_PATH, args("127.0.0.1:0"), dir.file("demd1.log"));
+  const int port = first->wait_for_port(std::chrono::milliseconds(10000));
+  ASSERT_NE(port, 0);
+  CommandRun build;
+  std::thread builder([&] {
+    // 8 runs of 0.6 s each on the fake's two workers.
+    build = run_command("DEM_SERVER=127.0.0.1:" + std::to_string(port) + " " + DEMCTL_PATH +
+                            " emulator build small --preset test --inputs adhesion_force --experiments repose "
+                            "--points 4 --seeds 1,2 --set sim_time=0.3 --poll 0.2 --format csv",
+                        dir.file("e"));
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+  first->signal(SIGTERM);
+  ASSERT_EQ(first->wait_exit(std::chrono::milliseconds(10000)), 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  DemdProcess second(DEMD_FAKE_PATH, args("127.0.0.1:" + std::to_string(port)), dir.file("demd2.log"));
+  ASSERT_EQ(second.wait_for_port(std::chrono::milliseconds(10000)), port);
+  builder.join();
+  EXPECT_EQ(build.code, 0) << build.err;
+  EXPECT_NE(build.err.find("server unreachable"), std::string::npos) << build.err;
+  EXPECT_NE(build.err.find("8/8 runs done"), std::string::npos) << build.err;
+  EXPECT_NE(build.out.find("repose,repose_angle_deg,4,8,"), std::string::npos) << build.out;
+}
+
 TEST_F(DemctlTest, SweepResultsCsvAndAlphaJson) {
   ASSERT_NE(port_, 0);
   const auto sw = demctl("sweep short_feeder --preset test --set sim_time=0.1 --vary rps=0.4,0.6,0.8 "
