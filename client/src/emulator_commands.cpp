@@ -189,11 +189,32 @@ void print_summary(const loop::EmulatorData& d, const loop::Emulator* em, Format
   for (const auto& in : d.inputs)
     std::cerr << "  input " << in.param << " " << (in.log_scale ? "log10 " : "") << "[" << in.lo << ", " << in.hi
               << "] " << in.unit << (in.feeders_only ? " (feeders)" : "") << "\n";
+  // What the whole design costs at the rate of the runs done so far (an estimate, and said so).
+  std::map<std::string, std::pair<double, int>> ran;  // experiment: summed wall, runs with one
+  for (const auto& r : d.runs)
+    if (r.state != "pending" && r.wall_s > 0) {
+      auto& [sum, count] = ran[std::string(loop::experiment_name(r.experiment))];
+      sum += r.wall_s, ++count;
+    }
+  double projected_s = 0;
+  bool every_experiment_ran = true;
   for (const auto& [e, m] : states) {
     std::cerr << "  " << e << ":";
-    for (const auto& [s, n] : m) std::cerr << " " << s << " " << n;
+    int runs = 0;
+    for (const auto& [s, n] : m) std::cerr << " " << s << " " << n, runs += n;
+    const auto it = ran.find(e);
+    if (it == ran.end()) {
+      every_experiment_ran = false;
+    } else {
+      const double mean_s = it->second.first / it->second.second;
+      projected_s += mean_s * runs;
+      std::cerr << "; " << fixed4(mean_s / 60) << " core-min a run (mean of " << it->second.second << ")";
+    }
     std::cerr << "\n";
   }
+  if (every_experiment_ran && !d.runs.empty())
+    std::cerr << "  the whole design (" << d.runs.size() << " runs) at those rates: " << fixed4(projected_s / 3600)
+              << " core-h, " << fixed4(projected_s / 3600 / 2) << " h of 2 cores (an estimate from the runs done)\n";
   if (em == nullptr) return;
   Table t;
   t.header = {"experiment", "observable", "points", "runs", "sim_sd", "loo_rmse", "loo_rmse/sim_sd", "floor",

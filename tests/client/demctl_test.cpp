@@ -177,6 +177,7 @@ TEST(DemctlEmulatorBuild, WaitsOutAServerRestart) {
   EXPECT_EQ(build.code, 0) << build.err;
   EXPECT_NE(build.err.find("server unreachable"), std::string::npos) << build.err;
   EXPECT_NE(build.err.find("8/8 runs done"), std::string::npos) << build.err;
+  EXPECT_NE(build.err.find("the whole design (8 runs) at those rates"), std::string::npos) << build.err;
   EXPECT_NE(build.out.find("repose,repose_angle_deg,4,8,"), std::string::npos) << build.out;
 }
 
