@@ -3,6 +3,7 @@
 #include <sqlite3.h>
 
 #include <fstream>
+#include <future>
 #include <thread>
 #include <tuple>
 
@@ -115,70 +116,78 @@ TEST_F(DemctlTest, WatchWhenPipedPrintsPlainLines) {
   EXPECT_NE(w.out.find("job=" + id + " state=SUCCEEDED progress=1.000"), std::string::npos) << w.out;
 }
 
-// demd restarted while `demctl watch` follows a job (stopped, started again on the same
-// database and port): the watch waits for it and ends with the job's final state, where it
-// used to exit 3 ("unreachable") with the job still running.
+// A fake demd that a test stops (SIGTERM, as an operator would) and starts again on the
+// same database and port, while a client runs.
+class RestartableDemd {
+ public:
+  RestartableDemd(const TempDir& dir, int workers) : dir_(dir), workers_(workers) {
+    server_ = std::make_unique<DemdProcess>(DEMD_FAKE_PATH, args("127.0.0.1:0"), dir_.file("demd1.log"));
+    port_ = server_->wait_for_port(std::chrono::milliseconds(10000));
+  }
+  int port() const { return port_; }
+  std::string env() const { return "DEM_SERVER=127.0.0.1:" + std::to_string(port_) + " "; }
+  // Stops the server, leaves it down for `down`, starts it again; false if a step failed.
+  bool restart(std::chrono::milliseconds down) {
+    server_->signal(SIGTERM);  // running jobs are stored and resumed by the next server
+    if (server_->wait_exit(std::chrono::milliseconds(10000)) != 0) return false;
+    std::this_thread::sleep_for(down);
+    server_ = std::make_unique<DemdProcess>(DEMD_FAKE_PATH, args("127.0.0.1:" + std::to_string(port_)),
+                                            dir_.file("demd2.log"));
+    return server_->wait_for_port(std::chrono::milliseconds(10000)) == port_;
+  }
+
+ private:
+  std::vector<std::string> args(const std::string& listen) const {
+    return {"--db", dir_.file("restart.db"), "--workers", std::to_string(workers_), "--fake-wall-per-sim-second", "2",
+            "--progress-interval", "0.05", "--insecure", "--listen", listen};
+  }
+  const TempDir& dir_;
+  int workers_;
+  std::unique_ptr<DemdProcess> server_;
+  int port_ = 0;
+};
+
+// demd restarted while `demctl watch` follows a job: the watch waits for it and ends with
+// the job's final state, where it used to exit 3 ("unreachable") with the job still running.
 TEST(DemctlWatch, FollowsAJobThroughAServerRestart) {
   TempDir dir;
-  const std::vector<std::string> common = {"--db", dir.file("w.db"), "--workers", "1", "--fake-wall-per-sim-second",
-                                           "2", "--progress-interval", "0.05", "--insecure"};
-  auto args = [&](const std::string& listen) {
-    auto a = common;
-    a.insert(a.end(), {"--listen", listen});
-    return a;
-  };
-  auto first = std::make_unique<DemdProcess>(DEMD_FAKE_PATH, args("127.0.0.1:0"), dir.file("demd1.log"));
-  const int port = first->wait_for_port(std::chrono::milliseconds(10000));
-  ASSERT_NE(port, 0);
-  const std::string server = "DEM_SERVER=127.0.0.1:" + std::to_string(port) + " ";
-  const auto sub = run_command(server + DEMCTL_PATH + " submit repose --preset test --set sim_time=1", dir.file("e1"));
+  RestartableDemd demd(dir, 1);
+  ASSERT_NE(demd.port(), 0);
+  const auto sub = run_command(demd.env() + DEMCTL_PATH + " submit repose --preset test --set sim_time=1", dir.file("e1"));
   ASSERT_EQ(sub.code, 0) << sub.err;
   const std::string id = sub.out.substr(0, sub.out.find('\n'));  // 2 s of wall on the fake
-  CommandRun watch;
-  std::thread watcher([&] { watch = run_command(server + DEMCTL_PATH + " watch " + id, dir.file("e2")); });
+  // The future's destructor waits for the client, so a failed assertion cannot leave it running.
+  auto watch = std::async(std::launch::async,
+                          [&] { return run_command(demd.env() + DEMCTL_PATH + " watch " + id, dir.file("e2")); });
   std::this_thread::sleep_for(std::chrono::milliseconds(700));
-  first->signal(SIGTERM);  // the job is running: stored, and resumed by the next server
-  ASSERT_EQ(first->wait_exit(std::chrono::milliseconds(10000)), 0);
-  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
-  DemdProcess second(DEMD_FAKE_PATH, args("127.0.0.1:" + std::to_string(port)), dir.file("demd2.log"));
-  ASSERT_EQ(second.wait_for_port(std::chrono::milliseconds(10000)), port);
-  watcher.join();
-  EXPECT_EQ(watch.code, 0) << watch.err;
-  EXPECT_NE(watch.err.find("server unreachable"), std::string::npos) << watch.err;
-  EXPECT_NE(watch.out.find("job=" + id + " state=SUCCEEDED progress=1.000"), std::string::npos) << watch.out;
+  ASSERT_TRUE(demd.restart(std::chrono::milliseconds(1500)));
+  const CommandRun w = watch.get();
+  EXPECT_EQ(w.code, 0) << w.err;
+  EXPECT_NE(w.err.find("server unreachable"), std::string::npos) << w.err;
+  EXPECT_NE(w.out.find("job=" + id + " state=SUCCEEDED progress=1.000"), std::string::npos) << w.out;
 }
 
-// The same for an emulator build: demd stopped mid-design and started again, the build
-// waits, follows its stored runs and fits the emulator from all of them.
+// The same for an emulator build: the build waits, follows its stored runs and fits the
+// emulator from all of them.
 TEST(DemctlEmulatorBuild, WaitsOutAServerRestart) {
   TempDir dir;
-  auto args = [&](const std::string& listen) {
-    return std::vector<std::string>{"--db", dir.file("b.db"), "--workers", "2", "--fake-wall-per-sim-second", "2",
-                                    "--progress-interval", "0.05", "--insecure", "--listen", listen};
-  };
-  auto first = std::make_unique<DemdProcess>(DEMD_FAKE_PATH, args("127.0.0.1:0"), dir.file("demd1.log"));
-  const int port = first->wait_for_port(std::chrono::milliseconds(10000));
-  ASSERT_NE(port, 0);
-  CommandRun build;
-  std::thread builder([&] {
+  RestartableDemd demd(dir, 2);
+  ASSERT_NE(demd.port(), 0);
+  auto build = std::async(std::launch::async, [&] {
     // 8 runs of 0.6 s each on the fake's two workers.
-    build = run_command("DEM_SERVER=127.0.0.1:" + std::to_string(port) + " " + DEMCTL_PATH +
-                            " emulator build small --preset test --inputs adhesion_force --experiments repose "
-                            "--points 4 --seeds 1,2 --set sim_time=0.3 --poll 0.2 --format csv",
-                        dir.file("e"));
+    return run_command(demd.env() + DEMCTL_PATH +
+                           " emulator build small --preset test --inputs adhesion_force --experiments repose "
+                           "--points 4 --seeds 1,2 --set sim_time=0.3 --poll 0.2 --format csv",
+                       dir.file("e"));
   });
   std::this_thread::sleep_for(std::chrono::milliseconds(1000));
-  first->signal(SIGTERM);
-  ASSERT_EQ(first->wait_exit(std::chrono::milliseconds(10000)), 0);
-  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
-  DemdProcess second(DEMD_FAKE_PATH, args("127.0.0.1:" + std::to_string(port)), dir.file("demd2.log"));
-  ASSERT_EQ(second.wait_for_port(std::chrono::milliseconds(10000)), port);
-  builder.join();
-  EXPECT_EQ(build.code, 0) << build.err;
-  EXPECT_NE(build.err.find("server unreachable"), std::string::npos) << build.err;
-  EXPECT_NE(build.err.find("8/8 runs done"), std::string::npos) << build.err;
-  EXPECT_NE(build.err.find("the whole design (8 runs) at those rates"), std::string::npos) << build.err;
-  EXPECT_NE(build.out.find("repose,repose_angle_deg,4,8,"), std::string::npos) << build.out;
+  ASSERT_TRUE(demd.restart(std::chrono::milliseconds(1500)));
+  const CommandRun b = build.get();
+  EXPECT_EQ(b.code, 0) << b.err;
+  EXPECT_NE(b.err.find("server unreachable"), std::string::npos) << b.err;
+  EXPECT_NE(b.err.find("8/8 runs done"), std::string::npos) << b.err;
+  EXPECT_NE(b.err.find("the whole design (8 runs) at those rates"), std::string::npos) << b.err;
+  EXPECT_NE(b.out.find("repose,repose_angle_deg,4,8,"), std::string::npos) << b.out;
 }
 
 TEST_F(DemctlTest, SweepResultsCsvAndAlphaJson) {
