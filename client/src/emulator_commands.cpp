@@ -216,6 +216,7 @@ void print_summary(const loop::EmulatorData& d, const loop::Emulator* em, Format
     std::cerr << "  the whole design (" << d.runs.size() << " runs) at those rates: " << fixed4(projected_s / 3600)
               << " core-h, " << fixed4(projected_s / 3600 / 2) << " h of 2 cores (an estimate from the runs done)\n";
   if (em == nullptr) return;
+  for (const auto& why : em->not_fitted()) std::cerr << "  not emulated: " << why << "\n";
   Table t;
   t.header = {"experiment", "observable", "points", "runs", "sim_sd", "loo_rmse", "loo_rmse/sim_sd", "floor",
               "loo_z_rms", "coverage95", "bias"};

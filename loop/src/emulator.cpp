@@ -130,7 +130,12 @@ Result<Emulator> Emulator::fit(const EmulatorData& data) {
       oe.observable = name;
       oe.inputs = inputs;
       const int n = static_cast<int>(by_point.size());
-      if (n < d + 2) continue;
+      const std::string which = std::string(experiment_name(e)) + " " + name + ": ";
+      if (n < d + 2) {
+        em.not_fitted_.push_back(which + std::to_string(n) + " points with a run, " + std::to_string(d + 2) +
+                                 " needed over " + std::to_string(d) + " inputs");
+        continue;
+      }
       Eigen::MatrixXd x(n, d);
       Eigen::VectorXd y(n), reps(n);
       std::vector<Eigen::VectorXd> rep_u;
@@ -164,7 +169,10 @@ Result<Emulator> Emulator::fit(const EmulatorData& data) {
       // per coefficient, else in the adhesion alone (the noise that varies most: a
       // cohesive heap scatters ten times a free-flowing one), else a constant.
       const int m = static_cast<int>(rep_u.size());
-      if (m == 0) continue;  // no replicates: the noise is unknown, and with it the error table
+      if (m == 0) {  // the noise is unknown, and with it the error table
+        em.not_fitted_.push_back(which + "no point has two runs yet (the noise is unknown)");
+        continue;
+      }
       std::vector<int> slope_of;  // the inputs whose slope is fitted
       if (m >= 3 * (d + 1)) {
         for (int k = 0; k < d; ++k) slope_of.push_back(k);
@@ -193,7 +201,10 @@ Result<Emulator> Emulator::fit(const EmulatorData& data) {
         noise_var(k) = sd * sd / reps(k);
       }
       oe.sim_sd_median = median(sds);
-      if (!oe.gp.fit(x, y, noise_var)) continue;
+      if (!oe.gp.fit(x, y, noise_var)) {
+        em.not_fitted_.push_back(which + "the Gaussian-process fit failed (values too large or degenerate)");
+        continue;
+      }
       Eigen::VectorXd loo_mean, loo_var;
       oe.gp.leave_one_out(loo_mean, loo_var);
       double se = 0, se_sim = 0, z2 = 0, floor2 = 0;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <set>
 #include <tuple>
 
@@ -284,6 +285,21 @@ Status check_emulator(const EmulatorData& d) {
       auto it = r.params.find(in.param);
       if (it == r.params.end() || !(it->second >= in.lo && it->second <= in.hi))
         return invalid_argument(field + ".params." + in.param, "missing or outside the input's range");
+    }
+    // A run's numbers are the emulator's data: each a known observable of the run's own
+    // experiment, finite and within its physical range (a hand-edited or hostile file
+    // would otherwise add an observable, or drop one from the fit, silently).
+    for (const auto& [name, value] : r.observables) {
+      const ObservableInfo* info = find_observable(name);
+      if (info == nullptr || info->experiment != r.experiment)
+        return invalid_argument(field + ".observables." + name, std::string("not an observable of ") +
+                                                                    std::string(experiment_name(r.experiment)));
+      if (!std::isfinite(value) || value < info->min_value || value > info->max_value) {
+        char range[96];
+        std::snprintf(range, sizeof range, "%g outside its physical range [%g, %g]", value, info->min_value,
+                      info->max_value);
+        return invalid_argument(field + ".observables." + name, range);
+      }
     }
     if (r.state == "succeeded") versions.insert(r.physics_version);
   }

@@ -161,6 +161,37 @@ TEST(Emulator, FileRoundTripKeepsEveryRunBitForBit) {
   EXPECT_FALSE(emulator_from_json(broken).ok());
 }
 
+// A file's run numbers are the emulator's data: an unknown observable, one of another
+// experiment or a value outside its physical range is refused by name, and an observable
+// the fit cannot emulate is listed as such (it used to vanish from the error table).
+TEST(Emulator, RefusesForeignOrImpossibleRunNumbersAndListsWhatItCannotFit) {
+  const auto d = simulated(10, 2, 7);
+  size_t first = 0;
+  while (d.runs[first].state != "succeeded" || d.runs[first].experiment != Experiment::kRepose) ++first;
+  const std::string field = "runs[" + std::to_string(first) + "].observables.";
+  auto refused = [&](const std::string& name, double value) {
+    auto bad = d;
+    bad.runs[first].observables[name] = value;
+    const auto st = check_emulator(bad);
+    return st.ok() ? std::string("accepted") : st.error().field;
+  };
+  EXPECT_EQ(refused("junk", 1.0), field + "junk");
+  EXPECT_EQ(refused("alpha_short", 10.0), field + "alpha_short");  // a feeder's, on a repose run
+  EXPECT_EQ(refused("repose_angle_deg", 1e300), field + "repose_angle_deg");
+  EXPECT_EQ(refused("porosity", std::nan("")), field + "porosity");
+  EXPECT_EQ(refused("porosity", 0.45), "accepted");
+
+  auto huge = d;  // within its range (bulk density has no upper bound) but beyond any fit
+  for (auto& r : huge.runs) r.observables["bulk_density_kg_m3"] = 1500 - 10 * r.observables["repose_angle_deg"];
+  huge.runs[first].observables["bulk_density_kg_m3"] = 1e300;
+  const auto em = Emulator::fit(huge);
+  ASSERT_TRUE(em.ok()) << em.error().to_string();
+  EXPECT_EQ(em->find(Experiment::kRepose, "bulk_density_kg_m3"), nullptr);
+  ASSERT_EQ(em->not_fitted().size(), 1u);
+  EXPECT_EQ(em->not_fitted()[0].rfind("repose bulk_density_kg_m3: ", 0), 0u) << em->not_fitted()[0];
+  EXPECT_TRUE(Emulator::fit(d)->not_fitted().empty());
+}
+
 // Over 20 simulated emulators: the noise model finds the input-dependent noise, the
 // leave-one-out error is near the replicate mean's own noise, and its predictive sd is
 // calibrated (z RMS near 1, about 95 % coverage).
@@ -245,7 +276,7 @@ TEST(Emulator, AnUnresolvedTruthShowsInTheErrorTable) {
   std::normal_distribution<double> z;
   for (auto& r : d.runs) {
     const double u0 = (std::log10(r.params["adhesion_force"]) + 8) / (std::log10(2e-6) + 8);
-    r.observables["repose_angle_deg"] = 20 + 30 * std::sin(60 * u0) + 0.1 * z(rng);
+    r.observables["repose_angle_deg"] = 45 + 30 * std::sin(60 * u0) + 0.1 * z(rng);  // 15 .. 75 deg
   }
   auto em = Emulator::fit(d);
   ASSERT_TRUE(em.ok());

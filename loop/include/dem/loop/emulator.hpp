@@ -69,11 +69,15 @@ class Emulator {
   static Result<Emulator> fit(const EmulatorData& data);
   const EmulatorData& data() const { return data_; }
   const std::vector<ObservableEmulator>& observables() const { return obs_; }
+  // The observables with runs but no emulator, each "experiment observable: why" (too few
+  // points or replicates yet, or a fit that failed): a table without them says so.
+  const std::vector<std::string>& not_fitted() const { return not_fitted_; }
   const ObservableEmulator* find(Experiment e, const std::string& observable) const;
 
  private:
   EmulatorData data_;
   std::vector<ObservableEmulator> obs_;
+  std::vector<std::string> not_fitted_;
 };
 
 // The loop's Simulator answered by an emulator, without a DEM run: per point and
