@@ -2,6 +2,8 @@
 
 #include "dem/loop/report.hpp"
 
+#include <algorithm>
+#include <cctype>
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -69,8 +71,16 @@ void add_synth_flags(CLI::App& app, SynthFlags& f) {
   app.add_option("--distort", f.distortions, "OBSERVABLE:KIND:VALUE, KIND in scale|offset|speed_power|moisture_bump");
   app.add_option("--observables", f.observables, "comma-separated observables");
   app.add_option("--rps", f.rps, "speeds of the feed_rate_g_s rows, e.g. 0.4,0.6,0.82");
-  app.add_option("--seed", f.seed, "measurement-noise seed");
-  app.add_option("--noise-scale", f.noise_scale, "multiplies the measurement noise");
+  // Digits only: CLI11 would read "-3" as 2^64 - 3.
+  const CLI::Validator digits(
+      [](const std::string& v) {
+        return !v.empty() && std::all_of(v.begin(), v.end(), [](unsigned char c) { return std::isdigit(c); })
+                   ? std::string()
+                   : "a seed is a whole number >= 0, not '" + v + "'";
+      },
+      "UINT");
+  app.add_option("--seed", f.seed, "measurement-noise seed")->check(digits);
+  app.add_option("--noise-scale", f.noise_scale, "multiplies the measurement noise")->check(CLI::Range(0.0, 100.0));
   app.add_option("--replicates", f.replicates, "simulation seeds averaged per point (default 4)")
       ->check(CLI::Range(1, 64));
 }

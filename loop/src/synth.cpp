@@ -32,20 +32,81 @@ std::pair<double, double> default_noise(const std::string& obs) {
 
 }  // namespace
 
-Result<SynthResult> synthesize(const SynthSpec& spec, Simulator& sim) {
-  if (spec.moisture_pct.empty()) return invalid_argument("moisture_pct", "no moisture levels");
+namespace {
+
+constexpr size_t kMaxLevels = 64;  // moisture levels of one dataset
+
+// Moisture points of a map (the adhesion's, a term's): in [0, 100] % and strictly rising,
+// as the interpolation between them needs.
+Status check_moisture_points(const std::vector<double>& m, const std::string& field) {
+  for (size_t i = 0; i < m.size(); ++i) {
+    if (!(m[i] >= 0 && m[i] <= 100)) return invalid_argument(field, "moisture must lie in [0, 100] %");
+    if (i > 0 && !(m[i] > m[i - 1])) return invalid_argument(field, "moisture points must rise strictly");
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+Status check_synth_spec(const SynthSpec& spec) {
+  if (spec.moisture_pct.empty() || spec.moisture_pct.size() > kMaxLevels)
+    return invalid_argument("moisture_pct", "1.." + std::to_string(kMaxLevels) + " moisture levels");
+  for (size_t i = 0; i < spec.moisture_pct.size(); ++i) {
+    const double m = spec.moisture_pct[i];
+    if (!(m >= 0 && m <= 100)) return invalid_argument("moisture_pct", "moisture must lie in [0, 100] %");
+    if (std::count(spec.moisture_pct.begin(), spec.moisture_pct.end(), m) > 1)
+      return invalid_argument("moisture_pct", "each level once (repeated measurements are replicates)");
+  }
   if (spec.adhesion_n.empty() || (spec.adhesion_n.size() > 1 && spec.adhesion_n.size() != spec.adhesion_moisture_pct.size()))
     return invalid_argument("adhesion", "adhesion_n needs one value per adhesion_moisture_pct");
+  if (spec.adhesion_n.size() > 1)
+    if (auto st = check_moisture_points(spec.adhesion_moisture_pct, "adhesion_moisture_pct"); !st.ok()) return st;
   for (double a : spec.adhesion_n)
-    if (!(a > 0)) return invalid_argument("adhesion_n", "adhesion must be positive (use 1e-9 for none)");
-  for (const auto& t : spec.terms)
+    if (!(a > 0 && std::isfinite(a))) return invalid_argument("adhesion_n", "adhesion must be positive (use 1e-9 for none)");
+  for (size_t i = 0; i < spec.terms.size(); ++i) {
+    const auto& t = spec.terms[i];
+    const std::string field = "terms." + t.param;
+    if (t.param.empty() || t.param == "adhesion_force" || t.param == "rps")
+      return invalid_argument(field, "a term is a model Params field other than the adhesion (--adhesion) and rps");
+    for (size_t j = 0; j < i; ++j)
+      if (spec.terms[j].param == t.param) return invalid_argument(field, "given twice");
     if (t.values.empty() || (t.values.size() > 1 && t.values.size() != t.moisture_pct.size()))
-      return invalid_argument("terms." + t.param, "needs one value, or one per moisture_pct");
+      return invalid_argument(field, "needs one value, or one per moisture_pct");
+    if (t.values.size() > 1)
+      if (auto st = check_moisture_points(t.moisture_pct, field + ".moisture_pct"); !st.ok()) return st;
+    for (double v : t.values)
+      if (!std::isfinite(v)) return invalid_argument(field, "values must be finite numbers");
+  }
   for (const auto& o : spec.observables) {
     const auto* info = find_observable(o);
     if (!info || info->experiment == Experiment::kNone) return invalid_argument("observables", "cannot synthesise " + o);
   }
-  if (spec.replicates < 1) return invalid_argument("replicates", "at least 1");
+  for (const auto& d : spec.distortions) {
+    const std::string field = "distortions." + d.observable;
+    if (std::find(spec.observables.begin(), spec.observables.end(), d.observable) == spec.observables.end())
+      return invalid_argument(field, "distorts an observable the dataset does not hold");
+    // Bounds that keep a distorted value a measurement (a positive scale, a bump that
+    // neither flips the sign nor multiplies by more than 10).
+    const double v = d.value;
+    const bool ok = d.kind == "scale"           ? v > 0 && v <= 10
+                    : d.kind == "offset"        ? std::isfinite(v)
+                    : d.kind == "speed_power"   ? v >= 0 && v <= 3
+                    : d.kind == "moisture_bump" ? v > -1 && v <= 9
+                                                : false;
+    if (!ok)
+      return invalid_argument(field, "kind '" + d.kind + "' with value " + std::to_string(v) +
+                                         ": scale in (0, 10], offset finite, speed_power in [0, 3], "
+                                         "moisture_bump in (-1, 9]");
+  }
+  if (spec.replicates < 1 || spec.replicates > 64) return invalid_argument("replicates", "1..64");
+  if (!(spec.noise_scale >= 0 && spec.noise_scale <= 100)) return invalid_argument("noise_scale", "0..100");
+  for (double n : spec.rps)
+    if (!(n > 0 && n <= 10)) return invalid_argument("rps", "speeds in (0, 10] rev/s");
+  return Status::Ok();
+}
+
+Result<SynthResult> synthesize(const SynthSpec& spec, Simulator& sim) {
+  if (auto st = check_synth_spec(spec); !st.ok()) return st.error();
   std::vector<std::uint64_t> seeds;
   for (int r = 0; r < spec.replicates; ++r) seeds.push_back(spec.seed * 1000 + r + 1);
 
@@ -103,7 +164,13 @@ Result<SynthResult> synthesize(const SynthSpec& spec, Simulator& sim) {
   for (const auto& w : wants) {
     const double m = w.moisture_pct;
     const auto& oc = (*res)[w.point];
-    if (!oc.count(w.obs)) return Error{Error::Code::kInternal, w.obs, "the simulator did not give it"};
+    if (!oc.count(w.obs)) {
+      // Every run of the point failed or was refused: the simulator's warning says why.
+      const auto warned = sim.warnings();
+      return Error{Error::Code::kInternal, w.obs,
+                   "the simulator did not give it at " + std::to_string(m) + " %" +
+                       (warned.empty() ? std::string() : " (" + warned.front() + ")")};
+    }
     double v = oc.at(w.obs).mean;
     const double simulated = v;
     for (const auto& d : spec.distortions) {

@@ -1,10 +1,13 @@
 // Dataset CSV: the documented format is accepted, and a bad file is refused whole with
 // the row (file line) and column named.
 #include "dem/loop/dataset.hpp"
+#include "dem/loop/synth.hpp"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <functional>
+#include <numeric>
 
 namespace dem::loop {
 namespace {
@@ -110,6 +113,40 @@ TEST(Dataset, NothingHalfImported) {
   // Bad last row: the result is an error, not the good rows before it.
   auto r = parse_dataset_csv(std::string(kHeader) + "6,porosity,0.5,,,,,\n8,porosity,0.6,,,,,\n9,porosity,2,,,,,\n");
   EXPECT_FALSE(r.ok());
+}
+
+// A synth spec is refused by field before any run is asked for: levels repeated or
+// outside 0-100 %, maps that do not rise, a term that is the adhesion or given twice, a
+// distortion of an observable the dataset lacks or of an absurd size.
+TEST(SynthSpec, RefusesImpossibleSpecsByField) {
+  auto field = [](const std::function<void(SynthSpec&)>& edit) {
+    SynthSpec s;
+    edit(s);
+    const auto st = check_synth_spec(s);
+    return st.ok() ? std::string("accepted") : st.error().field;
+  };
+  EXPECT_EQ(field([](SynthSpec&) {}), "accepted");
+  EXPECT_EQ(field([](SynthSpec& s) { s.moisture_pct = {4, 8, 4}; }), "moisture_pct");
+  EXPECT_EQ(field([](SynthSpec& s) { s.moisture_pct = {4, 1e9}; }), "moisture_pct");
+  EXPECT_EQ(field([](SynthSpec& s) { s.moisture_pct.assign(65, 0), std::iota(s.moisture_pct.begin(), s.moisture_pct.end(), 0.0); }),
+            "moisture_pct");
+  EXPECT_EQ(field([](SynthSpec& s) { s.adhesion_moisture_pct = {20, 4}; }), "adhesion_moisture_pct");
+  EXPECT_EQ(field([](SynthSpec& s) { s.terms = {{"adhesion_force", {}, {1e-7}}}; }), "terms.adhesion_force");
+  EXPECT_EQ(field([](SynthSpec& s) { s.terms = {{"rolling_friction", {}, {0.1}}, {"rolling_friction", {}, {0.2}}}; }),
+            "terms.rolling_friction");
+  EXPECT_EQ(field([](SynthSpec& s) { s.terms = {{"rolling_friction", {20, 4}, {0.1, 0.2}}}; }),
+            "terms.rolling_friction.moisture_pct");
+  EXPECT_EQ(field([](SynthSpec& s) { s.terms = {{"rolling_friction", {}, {std::nan("")}}}; }), "terms.rolling_friction");
+  EXPECT_EQ(field([](SynthSpec& s) { s.terms = {{"rolling_friction", {4, 20}, {0.1, 0.3}}}; }), "accepted");
+  EXPECT_EQ(field([](SynthSpec& s) { s.distortions = {{"internal_friction_deg", "scale", 2}}; }),
+            "distortions.internal_friction_deg");
+  EXPECT_EQ(field([](SynthSpec& s) { s.distortions = {{"alpha_short", "moisture_bump", 1e9}}; }),
+            "distortions.alpha_short");
+  EXPECT_EQ(field([](SynthSpec& s) { s.distortions = {{"alpha_short", "warp", 1}}; }), "distortions.alpha_short");
+  EXPECT_EQ(field([](SynthSpec& s) { s.distortions = {{"alpha_short", "moisture_bump", 0.3}}; }), "accepted");
+  EXPECT_EQ(field([](SynthSpec& s) { s.replicates = 0; }), "replicates");
+  EXPECT_EQ(field([](SynthSpec& s) { s.noise_scale = -1; }), "noise_scale");
+  EXPECT_EQ(field([](SynthSpec& s) { s.rps = {0}; }), "rps");
 }
 
 }  // namespace

@@ -55,6 +55,8 @@ struct SynthResult {
   nlohmann::json truth;
 };
 
+// Refuses a spec by field: levels, maps, terms, distortions and counts out of range.
+Status check_synth_spec(const SynthSpec& spec);
 Result<SynthResult> synthesize(const SynthSpec& spec, Simulator& simulator);
 Result<SynthSpec> synth_spec_from_json(const nlohmann::json& j);
 nlohmann::json synth_spec_to_json(const SynthSpec& spec);
