@@ -184,6 +184,9 @@ class EmulatorCommand final : public Command {
         ->delimiter(',')
         ->check(unsigned_digits())
         ->capture_default_str();
+    build_->add_option("--replicate-points", o_.replicate_points,
+                       "EXPERIMENT=N: that experiment runs its seeds after the first only at Halton points 1..N "
+                       "and the base line (where its noise is small against the emulator's error; repeatable)");
     build_->add_option("--set", o_.sets, "key=value: a Params field fixed in every run (repeatable)");
     build_->add_option("--owner", o_.owner, "who submits (default: $USER)");
     build_->add_option("--priority", o_.priority, "of the runs, -100..100")->check(CLI::Range(-100, 100));

@@ -185,7 +185,10 @@ void print_summary(const loop::EmulatorData& d, const loop::Emulator* em, Format
             << (d.physics_version.empty() ? "(none yet)" : d.physics_version) << "): " << d.points
             << " Halton points"
             << (d.base_line > 0 ? " + " + std::to_string(d.base_line) + " on the base model's line" : std::string())
-            << " x " << d.seeds.size() << " seeds; runs took " << fixed4(wall / 3600) << " core-h\n";
+            << " x " << d.seeds.size() << " seeds";
+  for (const auto& [e, n] : d.replicated_points)
+    std::cerr << " (" << loop::experiment_name(e) << ": the later seeds at points 1.." << n << " and the base line only)";
+  std::cerr << "; runs took " << fixed4(wall / 3600) << " core-h\n";
   for (const auto& in : d.inputs)
     std::cerr << "  input " << in.param << " " << (in.log_scale ? "log10 " : "") << "[" << in.lo << ", " << in.hi
               << "] " << in.unit << (in.feeders_only ? " (feeders)" : "") << "\n";
@@ -302,6 +305,19 @@ int emulator_build(Connection& c, const EmulatorBuildOptions& o) {
     for (auto ex : {loop::Experiment::kRepose, loop::Experiment::kShortFeeder, loop::Experiment::kLongFeeder})
       if (loop::experiment_name(ex) == e) d.experiments.push_back(ex), found = true;
     if (!found) return std::cerr << "demctl: --experiments: unknown \"" << e << "\"\n", kExitUsage;
+  }
+  for (const auto& rp : o.replicate_points) {
+    const auto eq = rp.find('=');
+    const std::string e = rp.substr(0, eq);
+    char* end = nullptr;
+    const long n = eq == std::string::npos ? -1 : std::strtol(rp.c_str() + eq + 1, &end, 10);
+    const auto ex = std::find_if(d.experiments.begin(), d.experiments.end(),
+                                 [&](loop::Experiment x) { return loop::experiment_name(x) == e; });
+    if (ex == d.experiments.end() || n < 0 || n > d.points || end == nullptr || *end != '\0' || end == rp.c_str() + eq + 1)
+      return std::cerr << "demctl: --replicate-points: expected EXPERIMENT=N with an experiment of the design and N in 0.."
+                       << d.points << ", got \"" << rp << "\"\n",
+             kExitUsage;
+    d.replicated_points[*ex] = static_cast<int>(n);
   }
   if (!split_sets(o.sets, d.fixed_params, d.fixed_options)) return kExitUsage;
   for (const auto& in : d.inputs)

@@ -22,6 +22,7 @@ struct EmulatorBuildOptions {
   int points = 24;
   int base_line = 0;  // points on the base model's slice besides the Halton design
   std::vector<std::uint64_t> seeds = {1, 2};
+  std::vector<std::string> replicate_points;  // EXPERIMENT=N: its later seeds at points 1..N only
   std::vector<std::string> sets;  // key=value held in every run
   std::string owner;
   int priority = 0;

@@ -99,6 +99,12 @@ std::vector<EmulatorInput> EmulatorData::inputs_of(Experiment e) const {
   return out;
 }
 
+std::vector<std::uint64_t> EmulatorData::seeds_of(Experiment e, int point) const {
+  const auto it = replicated_points.find(e);
+  if (point < 0 || it == replicated_points.end() || point <= it->second || seeds.empty()) return seeds;
+  return {seeds.front()};
+}
+
 std::vector<EmulatorRun> EmulatorData::design_runs(Experiment e) const {
   std::vector<EmulatorRun> out;
   for (int i = 1; i <= points; ++i) {
@@ -109,7 +115,7 @@ std::vector<EmulatorRun> EmulatorData::design_runs(Experiment e) const {
       if (inputs[k].feeders_only && e == Experiment::kRepose) continue;
       params[inputs[k].param] = inputs[k].from_unit(radical_inverse(static_cast<std::uint64_t>(i), kPrimes[k]));
     }
-    for (auto seed : seeds) {
+    for (auto seed : seeds_of(e, i)) {
       EmulatorRun r;
       r.experiment = e;
       r.point = i;
@@ -160,6 +166,8 @@ nlohmann::json to_json(const EmulatorData& d) {
                       {"unit", in.unit}, {"feeders_only", in.feeders_only}, {"description", in.description}});
   json experiments = json::array();
   for (auto e : d.experiments) experiments.push_back(std::string(experiment_name(e)));
+  json replicated = json::object();  // experiment: N (seeds after the first at points 1..N only)
+  for (const auto& [e, n] : d.replicated_points) replicated[std::string(experiment_name(e))] = n;
   json runs = json::array();
   for (const auto& r : d.runs) {
     json obs = json::object();
@@ -189,7 +197,8 @@ nlohmann::json to_json(const EmulatorData& d) {
                       {"base_line", d.base_line},
                       {"base_line_sequence", "points -1..-base_line: adhesion van der Corput base 2, rps base 3, "
                                              "every other input at its base value"},
-                      {"seeds", d.seeds}}},
+                      {"seeds", d.seeds},
+                      {"replicated_points", replicated}}},
           {"inputs", inputs},
           {"experiments", experiments},
           {"fixed_params", d.fixed_params},
@@ -231,6 +240,20 @@ Result<EmulatorData> emulator_from_json(const nlohmann::json& j) {
       auto ex = parse_experiment(e.get<std::string>());
       if (!ex.ok()) return ex.error();
       d.experiments.push_back(*ex);
+    }
+    // Files before the replicate limit replicate every point.
+    const nlohmann::json none = nlohmann::json::object();
+    const auto& design = j.at("design");
+    const nlohmann::json& replicated = design.contains("replicated_points") ? design.at("replicated_points") : none;
+    if (!replicated.is_object()) return invalid_argument("design.replicated_points", "an object {experiment: N}");
+    for (const auto& [name, n] : replicated.items()) {
+      auto ex = parse_experiment(name);
+      if (!ex.ok() || std::find(d.experiments.begin(), d.experiments.end(), *ex) == d.experiments.end())
+        return invalid_argument("design.replicated_points." + name, "not one of the emulator's experiments");
+      const int v = n.get<int>();
+      if (v < 0 || v > d.points)
+        return invalid_argument("design.replicated_points." + name, "must be 0.." + std::to_string(d.points));
+      d.replicated_points[*ex] = v;
     }
     d.fixed_params = j.value("fixed_params", ParamMap{});
     d.fixed_options = j.value("fixed_options", OptionMap{});
@@ -277,6 +300,9 @@ Status check_emulator(const EmulatorData& d) {
                                                                      : ""));
     if (std::find(d.seeds.begin(), d.seeds.end(), r.seed) == d.seeds.end())
       return invalid_argument(field + ".seed", "not one of the design's seeds");
+    if (const auto at = d.seeds_of(r.experiment, r.point); std::find(at.begin(), at.end(), r.seed) == at.end())
+      return invalid_argument(field + ".seed", "point " + std::to_string(r.point) + " runs at the first seed only " +
+                                                   "(design.replicated_points)");
     if (!seen.insert({static_cast<int>(r.experiment), r.point, r.seed}).second)
       return invalid_argument(field, "the same experiment, point and seed twice");
     if (r.state != "succeeded" && r.state != "failed" && r.state != "pending")

@@ -146,6 +146,44 @@ TEST(Emulator, TheErrorTableScoresTheBaseLineOnItsOwn) {
   EXPECT_EQ(plain->find(Experiment::kRepose, "repose_angle_deg")->line_points, 0);
 }
 
+// Replicates where the noise needs them: a limited experiment runs its later seeds only
+// at Halton points 1..N and the base line, the other experiment everywhere; the limit
+// goes through the file, and a run the design does not hold is refused.
+TEST(Emulator, AReplicateLimitRunsTheLaterSeedsOnlyWhereAsked) {
+  auto d = design(10, {"adhesion_force", "rolling_friction", "rps"});
+  d.base_line = 3;
+  d.replicated_points[Experiment::kShortFeeder] = 4;
+  EXPECT_EQ(d.design_runs(Experiment::kRepose).size(), 26u);       // (10 + 3) x 2
+  EXPECT_EQ(d.design_runs(Experiment::kShortFeeder).size(), 20u);  // 4 x 2 + 6 x 1 + 3 x 2
+  for (const auto& r : d.design_runs(Experiment::kShortFeeder)) {
+    if (r.point > 4) {
+      EXPECT_EQ(r.seed, 1u);
+    }
+  }
+  d.physics_version = "p";
+  for (auto e : d.experiments)
+    for (auto r : d.design_runs(e)) d.runs.push_back(r);
+  auto back = emulator_from_json(nlohmann::json::parse(to_json(d).dump()));
+  ASSERT_TRUE(back.ok()) << back.error().to_string();
+  EXPECT_EQ(back->replicated_points, d.replicated_points);
+  EXPECT_TRUE(check_emulator(*back).ok());
+  auto extra = d;
+  EmulatorRun r = d.design_runs(Experiment::kShortFeeder).back();
+  r.point = 7;
+  r.seed = 2;
+  r.params = d.design_runs(Experiment::kShortFeeder)[2 * 4 + 2].params;  // point 7's values
+  extra.runs.push_back(r);
+  const auto st = check_emulator(extra);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.error().message.find("first seed only"), std::string::npos) << st.error().message;
+  auto bad = to_json(d);
+  bad["design"]["replicated_points"]["long_feeder"] = 2;  // not an experiment of the design
+  EXPECT_FALSE(emulator_from_json(bad).ok());
+  bad = to_json(d);
+  bad["design"]["replicated_points"]["short_feeder"] = 11;  // above the design's points
+  EXPECT_FALSE(emulator_from_json(bad).ok());
+}
+
 TEST(Emulator, FileRoundTripKeepsEveryRunBitForBit) {
   const auto d = simulated(10, 2, 7);
   auto back = emulator_from_json(nlohmann::json::parse(to_json(d).dump()));
@@ -346,7 +384,9 @@ TEST(Emulator, TheShippedFileIsValid) {
   ASSERT_TRUE(d.ok()) << d.error().to_string();
   EXPECT_TRUE(check_emulator(*d).ok());
   EXPECT_EQ(d->preset, "quick");
-  EXPECT_EQ((d->points + d->base_line) * d->seeds.size() * d->experiments.size(), d->runs.size());
+  size_t design_runs = 0;
+  for (auto e : d->experiments) design_runs += d->design_runs(e).size();
+  EXPECT_EQ(design_runs, d->runs.size());
   auto em = Emulator::fit(*d);
   ASSERT_TRUE(em.ok()) << em.error().to_string();
   if (d->physics_version != kPhysicsVersion)

@@ -82,10 +82,16 @@ struct EmulatorData {
   int points = 0;
   int base_line = 0;  // points on the base model's slice (point -1 .. -base_line)
   std::vector<std::uint64_t> seeds;
+  // Replicates where the noise needs them: an experiment listed here runs the seeds after
+  // the first only at Halton points 1..N (and the base line); its other points run once.
+  // An experiment not listed runs every point at every seed.
+  std::map<Experiment, int> replicated_points;
   ParamMap fixed_params;  // --set values held in every run
   OptionMap fixed_options;
   std::vector<EmulatorRun> runs;
 
+  // The seeds a design point runs at (point < 0: the base line, always every seed).
+  std::vector<std::uint64_t> seeds_of(Experiment e, int point) const;
   // The inputs an experiment varies (repose: all but rps).
   std::vector<EmulatorInput> inputs_of(Experiment e) const;
   // Every (point, seed) run of the design for one experiment, values filled, state pending.
