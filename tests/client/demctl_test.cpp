@@ -73,6 +73,12 @@ TEST_F(DemctlTest, CarelessValuesAreUsageErrors) {
   EXPECT_EQ(empty.code, 2);
   EXPECT_NE(empty.err.find("--preset"), std::string::npos) << empty.err;
   EXPECT_EQ(demctl("emulator build e --preset test --inputs adhesion_force --seeds 1,-2").code, 2);
+  const std::string one = "emulator build e --preset test --inputs adhesion_force --experiments repose --points 4 ";
+  for (const char* bad : {"short_feeder=2", "repose=x", "repose=5", "repose=-1", "repose"}) {
+    const auto r = demctl(one + "--replicate-points " + bad);
+    EXPECT_EQ(r.code, 2) << bad;
+    EXPECT_NE(r.err.find("--replicate-points"), std::string::npos) << r.err;
+  }
 }
 
 // A 3 MB file is refused before it is read (it used to be read whole, then refused by the
@@ -174,10 +180,11 @@ TEST(DemctlEmulatorBuild, WaitsOutAServerRestart) {
   RestartableDemd demd(dir, 2);
   ASSERT_NE(demd.port(), 0);
   auto build = std::async(std::launch::async, [&] {
-    // 8 runs of 0.6 s each on the fake's two workers.
+    // 6 runs of 0.6 s each on the fake's two workers (points 1-2 at both seeds, 3-4 at the first).
     return run_command(demd.env() + DEMCTL_PATH +
                            " emulator build small --preset test --inputs adhesion_force --experiments repose "
-                           "--points 4 --seeds 1,2 --set sim_time=0.3 --poll 0.2 --format csv",
+                           "--points 4 --seeds 1,2 --replicate-points repose=2 --set sim_time=0.3 --poll 0.2 "
+                           "--format csv",
                        dir.file("e"));
   });
   std::this_thread::sleep_for(std::chrono::milliseconds(1000));
@@ -185,9 +192,9 @@ TEST(DemctlEmulatorBuild, WaitsOutAServerRestart) {
   const CommandRun b = build.get();
   EXPECT_EQ(b.code, 0) << b.err;
   EXPECT_NE(b.err.find("server unreachable"), std::string::npos) << b.err;
-  EXPECT_NE(b.err.find("8/8 runs done"), std::string::npos) << b.err;
-  EXPECT_NE(b.err.find("the whole design (8 runs) at those rates"), std::string::npos) << b.err;
-  EXPECT_NE(b.out.find("repose,repose_angle_deg,4,8,"), std::string::npos) << b.out;
+  EXPECT_NE(b.err.find("6/6 runs done"), std::string::npos) << b.err;
+  EXPECT_NE(b.err.find("the whole design (6 runs) at those rates"), std::string::npos) << b.err;
+  EXPECT_NE(b.out.find("repose,repose_angle_deg,4,6,"), std::string::npos) << b.out;
 }
 
 TEST_F(DemctlTest, SweepResultsCsvAndAlphaJson) {
