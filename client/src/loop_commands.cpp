@@ -223,6 +223,7 @@ int run_emulator_loop_command(Connection& c, const v1::Dataset& d, const loop::D
   if (!rep.ok()) return std::cerr << "demctl: loop failed: " << rep.error().to_string() << "\n", kExitJobFailed;
   if (!run.quiet) std::cout << rep->text();
   nlohmann::json j = rep->to_json();
+  std::string text = rep->text();  // the terminal's report, the confirmation's part included
   if (dem.confirm) {
     DemLoopFlags on_dem = dem;
     on_dem.preset = data->preset;  // the DEM the emulator stands in for
@@ -231,6 +232,7 @@ int run_emulator_loop_command(Connection& c, const v1::Dataset& d, const loop::D
     auto conf = loop::confirm_on_simulator(*rep, *em, ds, *sim, data->seeds, dem.confirm_runs);
     if (!conf.ok()) return std::cerr << "demctl: confirmation: " << conf.error().to_string() << "\n", kExitJobFailed;
     if (!run.quiet) std::cout << conf->text();
+    text += conf->text();
     j["confirmation"] = conf->to_json();
     j["confirmation"]["new_runs"] = sim->cost().simulations;
     j["confirmation"]["reused_runs"] = sim->cost().reused;
@@ -242,7 +244,7 @@ int run_emulator_loop_command(Connection& c, const v1::Dataset& d, const loop::D
   j["emulator_physics_version"] = data->physics_version;
   if (!run.json.empty() && !(std::ofstream(run.json) << j.dump(2) << "\n"))
     return std::cerr << "demctl: cannot write " << run.json << "\n", kExitJobFailed;
-  if (!run.text.empty() && !(std::ofstream(run.text) << rep->text()))
+  if (!run.text.empty() && !(std::ofstream(run.text) << text))
     return std::cerr << "demctl: cannot write " << run.text << "\n", kExitJobFailed;
   return kExitOk;
 }

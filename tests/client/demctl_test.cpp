@@ -301,9 +301,9 @@ TEST_F(DemctlTest, EmulatorBuildsResumesExportsAndImports) {
   std::ofstream(csv) << "moisture_pct,observable,value,uncertainty\n8,repose_angle_deg,41,1\n8,porosity,0.452,0.01\n"
                         "12,repose_angle_deg,50,1\n12,porosity,0.4535,0.01\n";
   ASSERT_EQ(demctl("import " + csv + " --name emu-data").code, 0);
-  const std::string report = dir_->file("emu-loop.json");
-  const auto looped =
-      demctl("loop emu-data --emulator tiny --bootstrap 19 --power-datasets 5 --confirm --confirm-runs 4 --json " + report);
+  const std::string report = dir_->file("emu-loop.json"), text = dir_->file("emu-loop.txt");
+  const auto looped = demctl("loop emu-data --emulator tiny --bootstrap 19 --power-datasets 5 --confirm --confirm-runs 4 "
+                             "--json " + report + " --text " + text);
   ASSERT_EQ(looped.code, 0) << looped.err;
   EXPECT_NE(looped.out.find("Verdict:"), std::string::npos) << looped.out;
   EXPECT_NE(looped.out.find("rolling_friction"), std::string::npos) << looped.out;
@@ -311,6 +311,7 @@ TEST_F(DemctlTest, EmulatorBuildsResumesExportsAndImports) {
   const auto rj = nlohmann::json::parse(rin);
   EXPECT_EQ(rj["emulator"], "tiny");
   EXPECT_NE(looped.out.find("Confirmation on the DEM"), std::string::npos) << looped.out;
+  EXPECT_EQ(read_all(text), looped.out);  // the text file is the terminal's report, confirmation included
   EXPECT_LE(rj["confirmation"]["runs"].get<int>(), 4);
   EXPECT_EQ(rj["confirmation"]["points"][0]["experiment"], "repose");
   EXPECT_TRUE(rj.contains("verdict"));
