@@ -66,7 +66,6 @@ Result<std::vector<v1::Job>> jobs_with_tag(Connection& c, const std::string& tag
   return out;
 }
 
-constexpr double kReconnectS = 900;  // how long a build waits for a server that went away
 
 bool active(v1::JobState s) { return s == v1::JOB_STATE_QUEUED || s == v1::JOB_STATE_RUNNING; }
 

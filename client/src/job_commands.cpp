@@ -568,7 +568,6 @@ class DeleteCommand final : public Command {
 
 }  // namespace
 
-constexpr double kReconnectS = 900;  // how long `watch` waits for a server that went away
 
 int watch_job(Connection& c, int64_t id, FILE* out, v1::Job* final_job) {
   const bool tty = isatty(fileno(out)) != 0;

@@ -26,7 +26,7 @@ struct ServerSimulatorOptions {
   double poll_s = 1.0;
   // How long a server that went away (a restart, a dropped connection) is waited for
   // while following a batch: its jobs are stored, so the batch goes on when it is back.
-  double reconnect_s = 900;
+  double reconnect_s = 900;  // as kReconnectS of session.hpp
   std::ostream* progress = nullptr;  // one line per change of the done count
 };
 

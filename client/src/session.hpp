@@ -29,6 +29,8 @@ inline constexpr int kExitExists = 11;           // ALREADY_EXISTS: e.g. a datas
 
 // The exit code of a failed call, and of a job's final state.
 int exit_for(const grpc::Status& st);
+// How long a client that follows stored work waits for a server that went away (a restart).
+inline constexpr double kReconnectS = 900;
 // The server could not be reached or went down mid-call (a restart): worth waiting for.
 inline bool server_gone_away(const grpc::Status& st) {
   return st.error_code() == grpc::StatusCode::UNAVAILABLE || st.error_code() == grpc::StatusCode::CANCELLED;

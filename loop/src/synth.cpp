@@ -30,10 +30,6 @@ std::pair<double, double> default_noise(const std::string& obs) {
   return {0, 0.05};
 }
 
-}  // namespace
-
-namespace {
-
 constexpr size_t kMaxLevels = 64;  // moisture levels of one dataset
 
 // Moisture points of a map (the adhesion's, a term's): in [0, 100] % and strictly rising,
