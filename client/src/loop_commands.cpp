@@ -7,6 +7,8 @@
 #include <map>
 #include <sstream>
 
+#include "dem/jobs/params_text.hpp"
+#include "dem/jobs/run_job.hpp"
 #include "dem/loop/emulator_loop.hpp"
 #include "dem/loop/loop.hpp"
 #include "dem/loop/synth.hpp"
@@ -189,6 +191,26 @@ int show_dataset(Connection& c, const std::string& which, bool csv) {
 
 namespace {
 
+// How the model of `preset` with these Params fixed scales a given adhesion force, as the
+// jobs resolve it: {log10 of its factor, log10(d_model / d_real)} (emulator_loop.hpp).
+Result<std::pair<double, double>> adhesion_link(const std::string& preset, const loop::ParamMap& fixed,
+                                                const loop::OptionMap& options) {
+  v1::JobSpec spec;
+  spec.set_kind(v1::REPOSE);
+  spec.set_preset(preset);
+  char text[32];
+  for (const auto& [k, v] : fixed) {
+    std::snprintf(text, sizeof text, "%.17g", v);
+    if (auto st = jobs::set_param(*spec.mutable_params(), k, text); !st.ok()) return st.error();
+  }
+  for (const auto& [k, v] : options)
+    if (auto st = jobs::set_param(*spec.mutable_params(), k, v); !st.ok()) return st.error();
+  auto resolved = jobs::resolve_spec(spec);
+  if (!resolved.ok()) return resolved.error();
+  const jobs::AdhesionScaling s = jobs::adhesion_scaling(resolved->params());
+  return std::pair<double, double>{std::log10(s.factor), std::log10(s.coarse_grain_ratio)};
+}
+
 // `demctl loop DATASET --emulator NAME`: the decision on the emulator (emulator_loop.hpp).
 int run_emulator_loop_command(Connection& c, const v1::Dataset& d, const loop::Dataset& ds, const DemLoopFlags& dem,
                               const loop::RunFlags& run, const std::string& command) {
@@ -202,6 +224,10 @@ int run_emulator_loop_command(Connection& c, const v1::Dataset& d, const loop::D
   auto em = loop::Emulator::fit(*data);
   if (!em.ok()) return std::cerr << "demctl: --emulator: " << em.error().to_string() << "\n", kExitJobFailed;
   loop::EmulatorLoopOptions o;
+  if (auto link = adhesion_link(data->preset, data->fixed_params, data->fixed_options); link.ok())
+    std::tie(o.adhesion_log10_factor, o.log10_coarse_grain_ratio) = *link;
+  else  // measured adhesion rows are then not predicted, and the report says why
+    std::cerr << "demctl: the emulator's coarse-graining: " << link.error().to_string() << "\n";
   o.bootstrap = dem.bootstrap;
   o.power_datasets = dem.power_datasets;
   // The loop's candidate names, or the emulator's inputs.
@@ -281,6 +307,11 @@ int synth_command(Connection& c, const loop::SynthFlags& flags, const DemLoopFla
   loop::OptionMap fixed_options;
   if (!split_sets(dem.sets, spec->fixed, fixed_options)) return kExitUsage;
   for (const auto& [k, v] : fixed_options) spec->options.emplace(k, v);
+  if (!std::isnan(spec->adhesion_exponent)) {  // the grains' adhesion rows need the model's side of the law
+    auto link = adhesion_link(dem.preset, spec->fixed, spec->options);
+    if (!link.ok()) return std::cerr << "demctl: --measure-adhesion: " << link.error().to_string() << "\n", kExitUsage;
+    std::tie(spec->adhesion_log10_factor, spec->log10_coarse_grain_ratio) = *link;
+  }
   auto sim = make_simulator(c, dem, "synth " + flags.out);
   auto res = loop::synthesize(*spec, *sim);
   if (!res.ok()) return std::cerr << "demctl: synth failed: " << res.error().to_string() << "\n", kExitJobFailed;

@@ -83,6 +83,12 @@ void add_synth_flags(CLI::App& app, SynthFlags& f) {
   app.add_option("--noise-scale", f.noise_scale, "multiplies the measurement noise")->check(CLI::Range(0.0, 100.0));
   app.add_option("--replicates", f.replicates, "simulation seeds averaged per point (default 4)")
       ->check(CLI::Range(1, 64));
+  app.add_option("--measure-adhesion", f.adhesion_exponent,
+                 "add the grains' adhesion (adhesion_force_n) at every level, read from the true adhesion by the "
+                 "coarse-graining law with this exponent (2 area .. 3 volume)")
+      ->check(CLI::Range(0.0, 4.0));
+  app.add_option("--adhesion-noise", f.adhesion_noise, "relative noise of those rows (default 0.2)")
+      ->check(CLI::Range(0.001, 2.0));
 }
 
 Result<SynthSpec> synth_spec_from_flags(const SynthFlags& f) {
@@ -128,6 +134,8 @@ Result<SynthSpec> synth_spec_from_flags(const SynthFlags& f) {
   spec.seed = f.seed;
   spec.noise_scale = f.noise_scale;
   if (f.replicates > 0) spec.replicates = f.replicates;
+  if (!std::isnan(f.adhesion_exponent)) spec.adhesion_exponent = f.adhesion_exponent;
+  if (!std::isnan(f.adhesion_noise)) spec.adhesion_noise = f.adhesion_noise;
   return spec;
 }
 

@@ -33,7 +33,11 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // between repeat pours; porosity from a weighed cup to about 0.02; bulk density to
 // about 3 %; a load-cell feed rate or alpha to about 10 % between repeat runs of a
 // cohesive powder (the seed's own scatter in Figure 3 is of this order).
-const std::array<ObservableInfo, 11> kRegistry = {{
+// A grain's pull-off force (AFM colloidal probe, centrifuge) is the mean over many pairs of
+// grains whose single values spread widely; 20 % is the standard uncertainty assumed for
+// that mean. No simulated experiment measures it: the emulator loop reads it as the
+// model's adhesion through the coarse-graining law (docs/loop.md).
+const std::array<ObservableInfo, 12> kRegistry = {{
     {"repose_angle_deg", "deg", Experiment::kRepose, false, 0, 90, 2.0, 0, "angle of repose (powder tester)"},
     {"porosity", "-", Experiment::kRepose, false, 0, 1, 0.02, 0, "bed porosity 1 - rho_b / rho_p"},
     {"bulk_density_kg_m3", "kg/m^3", Experiment::kRepose, false, 0, kInf, 10, 0.03, "loose bulk density"},
@@ -45,6 +49,8 @@ const std::array<ObservableInfo, 11> kRegistry = {{
      "feed rate X at the row's rps (feeder column: short or long)"},
     {"internal_friction_deg", "deg", Experiment::kNone, false, 0, 90, 2.0, 0,
      "angle of internal friction (shear tester); not predicted by the simulations"},
+    {"adhesion_force_n", "N", Experiment::kNone, false, 1e-12, 1.0, 0, 0.2,
+     "adhesion (pull-off) force between two grains of the real powder"},
     {"flow_index_m", "m", Experiment::kNone, false, 0, kInf, 0, 0.2, "flow index FI = f_c / (rho_b g) (seed eq. 1)"},
     {"ffc", "-", Experiment::kNone, false, 0, kInf, 0, 0.2, "flow function coefficient sigma_1 / f_c"},
     {"unconfined_yield_strength_pa", "Pa", Experiment::kNone, false, 0, kInf, 0, 0.2, "f_c from the yield locus"},

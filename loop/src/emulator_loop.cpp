@@ -63,11 +63,24 @@ ParamMap model_inputs(const EmulatorData& data, const std::vector<EmulatorInput>
   return at;
 }
 
+// The families of observables the cross prediction fits one on and predicts another by.
+enum class Family { kRepose, kFeeders, kAdhesion };
+
 struct Row {
   int index = 0, level = 0;
-  bool repose_family = true;
-  const ObservableEmulator* oe = nullptr;
-  double rps = 0.8, y = 0, u = 0;
+  Family family = Family::kRepose;
+  const ObservableEmulator* oe = nullptr;  // null for a measured adhesion row
+  double rps = 0.8, y = 0, u = 0;           // an adhesion row: log10 of the force, and its sd
+};
+
+// How a measured grain adhesion reads in the emulator's adhesion input F: the model's force
+// is F 10^log10_factor, the real grains' F_model (d_model / d_real)^-p, so in log10
+// log_F + log10_factor - p log10_ratio. The model as built uses base_exponent, the p its
+// own scaling implies.
+struct AdhesionLink {
+  double log10_factor = kNan, log10_ratio = kNan;
+  bool known() const { return std::isfinite(log10_factor) && std::isfinite(log10_ratio) && log10_ratio > 0; }
+  double base_exponent() const { return log10_factor / log10_ratio; }
 };
 
 struct Term {
@@ -116,8 +129,10 @@ std::pair<double, double> minimise(F&& f, double a, double b) {
 
 class Problem {
  public:
-  Problem(const EmulatorData& data, std::vector<Row> rows, const std::vector<double>& levels, double a_lo, double a_hi)
-      : data_(data), rows_(std::move(rows)), levels_(static_cast<int>(levels.size())), a_lo_(a_lo), a_hi_(a_hi) {
+  Problem(const EmulatorData& data, std::vector<Row> rows, const std::vector<double>& levels, double a_lo, double a_hi,
+          AdhesionLink link)
+      : data_(data), rows_(std::move(rows)), levels_(static_cast<int>(levels.size())), a_lo_(a_lo), a_hi_(a_hi),
+        link_(link) {
     by_level_.resize(levels.size());
     for (size_t i = 0; i < rows_.size(); ++i) by_level_[static_cast<size_t>(rows_[i].level)].push_back(i);
     // Where each level sits between the lowest and the highest level that has rows.
@@ -141,6 +156,13 @@ class Problem {
   double phi_at(int level, const Term& t, const Fit& f) const { return phi_at(level, t, f.phi, f.phi_hi); }
 
   ObservableEmulator::Prediction predict(const Row& r, double log_f, const Term& t, double phi) const {
+    if (r.family == Family::kAdhesion) {  // exact: no emulator between the model's force and the grains'
+      ObservableEmulator::Prediction p;
+      const double exponent = t.param == kAdhesionExponentTerm ? phi : link_.base_exponent();
+      p.mean = log_f + link_.log10_factor - exponent * link_.log10_ratio;
+      p.latent_var = 0, p.sim_var = 0;
+      return p;
+    }
     return r.oe->predict(model_inputs(data_, r.oe->inputs, log_f, t.param, phi, r.rps));
   }
 
@@ -269,6 +291,7 @@ class Problem {
   std::vector<std::vector<size_t>> by_level_;
   int levels_;
   double a_lo_, a_hi_;
+  AdhesionLink link_;
   std::vector<double> frac_;  // per level: 0 at the lowest level with rows, 1 at the highest
 };
 
@@ -297,6 +320,8 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     if (in.param == "adhesion_force") adhesion = &in;
   if (!adhesion) return invalid_argument("emulator", "the emulator has no adhesion_force input");
 
+  const AdhesionLink link{o.adhesion_log10_factor, o.log10_coarse_grain_ratio};
+
   // Rows the emulator predicts.
   const auto levels = ds.moisture_levels();
   std::vector<Row> rows;
@@ -314,6 +339,36 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     }
     const Experiment e = experiment_of(m);
     const std::string& name = m.observable;
+    // The row as the fit sees it (y, u: an adhesion row's in log10), and as the report shows it.
+    auto keep = [&](Family family, const ObservableEmulator* oe, double y, double u, double shown_u) {
+      Row r;
+      r.index = static_cast<int>(i);
+      r.level = static_cast<int>(std::lower_bound(levels.begin(), levels.end(), m.moisture_pct) - levels.begin());
+      r.family = family;
+      r.oe = oe;
+      r.rps = std::isfinite(m.rps) ? m.rps : 0.8;
+      r.y = y, r.u = u;
+      rows.push_back(r);
+      RowPrediction rp;
+      rp.row = m.row;
+      rp.moisture_pct = m.moisture_pct;
+      rp.observable = m.observable;
+      rp.measured = m.value;
+      rp.uncertainty = shown_u;
+      row_info.push_back(rp);
+    };
+    if (name == "adhesion_force_n") {
+      if (!link.known()) {
+        rep.not_predicted.push_back("row " + std::to_string(m.row) + ": adhesion_force_n at " + fmt(m.moisture_pct) +
+                                    " % (the model's coarse-graining, d_model / d_real and its adhesion scaling, was "
+                                    "not given to the loop)");
+        continue;
+      }
+      // The dataset refuses a force <= 0; a relative uncertainty is an sd of log10.
+      const double u = m.uncertainty > 0 ? m.uncertainty : 0.2 * m.value;
+      keep(Family::kAdhesion, nullptr, std::log10(m.value), u / (m.value * std::log(10.0)), u);
+      continue;
+    }
     const ObservableEmulator* oe = e == Experiment::kNone ? nullptr : em.find(e, name);
     if (!oe) {
       rep.not_predicted.push_back("row " + std::to_string(m.row) + ": " + m.observable + " at " + fmt(m.moisture_pct) +
@@ -322,22 +377,8 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
                                                                          std::string(experiment_name(e))) + ")");
       continue;
     }
-    Row r;
-    r.index = static_cast<int>(i);
-    r.level = static_cast<int>(std::lower_bound(levels.begin(), levels.end(), m.moisture_pct) - levels.begin());
-    r.repose_family = e == Experiment::kRepose;
-    r.oe = oe;
-    r.rps = std::isfinite(m.rps) ? m.rps : 0.8;
-    r.y = m.value;
-    r.u = m.uncertainty > 0 ? m.uncertainty : std::max(1e-9, 0.05 * std::abs(m.value));
-    rows.push_back(r);
-    RowPrediction rp;
-    rp.row = m.row;
-    rp.moisture_pct = m.moisture_pct;
-    rp.observable = m.observable;
-    rp.measured = m.value;
-    rp.uncertainty = r.u;
-    row_info.push_back(rp);
+    const double u = m.uncertainty > 0 ? m.uncertainty : std::max(1e-9, 0.05 * std::abs(m.value));
+    keep(e == Experiment::kRepose ? Family::kRepose : Family::kFeeders, oe, m.value, u, u);
   }
   if (rows.empty()) return invalid_argument("dataset", "the emulator predicts none of the dataset's rows");
 
@@ -358,6 +399,22 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     }
     terms.push_back(t);
     term_inputs.push_back(&in);
+  }
+  const int adhesion_rows = static_cast<int>(
+      std::count_if(rows.begin(), rows.end(), [](const Row& r) { return r.family == Family::kAdhesion; }));
+  const bool exponent_wanted = o.candidates.empty() || std::find(o.candidates.begin(), o.candidates.end(),
+                                                                 kAdhesionExponentTerm) != o.candidates.end();
+  if (exponent_wanted && adhesion_rows > 0) {
+    // Its range holds area (2) and volume (3) scaling and the model's own.
+    Term t;
+    t.param = kAdhesionExponentTerm;
+    t.off = link.base_exponent();
+    t.lo = std::min(2.0, t.off), t.hi = std::max(3.0, t.off);
+    terms.push_back(t);
+    term_inputs.push_back(nullptr);
+  } else if (!o.candidates.empty() && exponent_wanted) {
+    return invalid_argument("candidates", std::string(kAdhesionExponentTerm) +
+                                              " needs measured adhesion rows (adhesion_force_n) to be tested on");
   }
   for (const auto& c : o.candidates)
     if (std::none_of(terms.begin(), terms.end(), [&](const Term& t) { return t.param == c; }))
@@ -381,9 +438,18 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
   // The coarse-graining law of adhesion, (d_model / d_ref)^p with p between area (2) and
   // volume (3), only rescales the adhesion at one model size: the free adhesion of each
   // level absorbs it, so it cannot be a candidate of an emulator of one preset.
-  rep.preflight.push_back("the adhesion scaling exponent (area 2 .. volume 3, the Bond number's law) is not testable "
-                          "here: at one model size (preset " + data.preset + ") it rescales the adhesion, which the "
-                          "base model fits freely per level; it needs emulators at two sizes or a given adhesion map");
+  if (adhesion_rows > 0 && !terms.empty() && terms.back().param == kAdhesionExponentTerm)
+    rep.preflight.push_back(
+        "the adhesion scaling exponent (area 2 .. volume 3, the Bond number's law) is a candidate: " +
+        std::to_string(adhesion_rows) + " measured adhesion rows tie the real grains' force to the model's (d_model / "
+        "d_real = " + fmt(std::pow(10.0, link.log10_ratio)) + ", the model as built: exponent " +
+        fmt(link.base_exponent(), 3) + "); at one model size it is one factor on every level's adhesion, so a "
+        "calibration offset of the adhesion measurement would read as this exponent");
+  else
+    rep.preflight.push_back("the adhesion scaling exponent (area 2 .. volume 3, the Bond number's law) is not testable "
+                            "here: at one model size (preset " + data.preset + ") it rescales the adhesion, which the "
+                            "base model fits freely per level; it needs measured grain adhesion (adhesion_force_n "
+                            "rows) or emulators at two sizes");
   {
     // Where the null model lives: scored by the emulator's base line, or said to be unscored.
     std::string line;
@@ -406,7 +472,7 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
                           (1.0 / (o.bootstrap + 1) >= o.significance ? " >= the significance level: raise --bootstrap"
                                                                       : " (below the level " + fmt(o.significance) + ")"));
 
-  Problem prob(data, rows, levels, std::log10(adhesion->lo), std::log10(adhesion->hi));
+  Problem prob(data, rows, levels, std::log10(adhesion->lo), std::log10(adhesion->hi), link);
   std::vector<double> y(rows.size());
   for (size_t i = 0; i < rows.size(); ++i) y[i] = rows[i].y;
 
@@ -436,7 +502,7 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     double z2 = 0;
     for (size_t i = 0; i < rows.size(); ++i) {
       RowPrediction rp = row_info[i];
-      rp.predicted = mu[i];
+      rp.predicted = rows[i].family == Family::kAdhesion ? std::pow(10.0, mu[i]) : mu[i];
       rp.predicted_sd = std::sqrt(std::max(0.0, sd[i] * sd[i] - rows[i].u * rows[i].u));
       rp.z = (y[i] - mu[i]) / sd[i];
       z2 += rp.z * rp.z;
@@ -488,7 +554,7 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     if (s.value <= terms[c].lo + 1e-3 * span || s.value >= terms[c].hi - 1e-3 * span)
       s.note = "it sits at the bound of the emulator's range: the data ask for more than it covers";
     s.off_excluded = 2 * (prob.fit_at(terms[c], terms[c].off, y).nll - fits[c].nll) > kProfile95;
-    s.power_size = power_size(*term_inputs[c]);
+    s.power_size = term_inputs[c] ? power_size(*term_inputs[c]) : std::min(terms[c].hi, terms[c].off + 0.5);
     rep.terms.push_back(s);
   }
 
@@ -588,7 +654,8 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     Term final_term_of_family = terms[static_cast<size_t>(best)];
     Fit final_fit = fits[static_cast<size_t>(best)];
     // The added term's own moisture law, where the data can carry two values of it.
-    if (chosen.added && law_testable) {
+    // (The coarse-graining exponent is a law of size, not of moisture: it has none.)
+    if (chosen.added && law_testable && chosen.term != kAdhesionExponentTerm) {
       Term law = final_term_of_family;
       law.law = true;
       const LawFit observed = prob.fit_law(law, y);
@@ -674,17 +741,25 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     rep.final_heldout = final_term.param.empty() ? rep.base_heldout : held_out(final_term);
   }
 
-  // Cross-experiment prediction: adhesion from one family predicts the other.
-  for (bool fit_repose : {true, false}) {
+  // Cross-experiment prediction: adhesion from one family predicts the other (the heap the
+  // feeders and back; measured grain adhesion, where there is any, both).
+  struct CrossPair {
+    Family fitted;
+    bool others;  // predict every other family, not only the other experiment
+    const char *fitted_name, *predicted_name;
+  };
+  for (const CrossPair& pair : {CrossPair{Family::kRepose, false, "repose", "feeders"},
+                                CrossPair{Family::kFeeders, false, "feeders", "repose"},
+                                CrossPair{Family::kAdhesion, true, "adhesion", "repose + feeders"}}) {
     std::vector<char> mask(rows.size()), other(rows.size());
     int n_other = 0;
     for (size_t i = 0; i < rows.size(); ++i) {
-      mask[i] = rows[i].repose_family == fit_repose;
-      other[i] = !mask[i];
+      mask[i] = rows[i].family == pair.fitted;
+      other[i] = !mask[i] && (pair.others || rows[i].family != Family::kAdhesion);
     }
     CrossPrediction cp;
-    cp.fitted_on = fit_repose ? "repose" : "feeders";
-    cp.predicted = fit_repose ? "feeders" : "repose";
+    cp.fitted_on = pair.fitted_name;
+    cp.predicted = pair.predicted_name;
     auto score = [&](const Term& t, double phi) {
       Fit f = prob.fit_at(t, phi, y, &mask, final_phi_hi);
       double z2 = 0;
@@ -838,10 +913,10 @@ std::string EmulatorLoopReport::text() const {
     if (std::isfinite(base.log10_adhesion[i]))
       s << "  " << fmt(base.levels[i]) << " %: adhesion " << fmt(std::pow(10.0, base.log10_adhesion[i]), 3) << " N\n";
   s << "\nCandidates (parametric bootstrap LR test, max over candidates; power at the size shown, on this design):\n";
-  s << "  term                 value      95% interval          off    LR      p      power@size\n";
+  s << "  term                      value      95% interval          off    LR      p      power@size\n";
   for (const auto& t : terms) {
     char buf[256];
-    std::snprintf(buf, sizeof buf, "  %-20s %-10s [%-8s, %-8s]  %-6s %-7s %-6s %s@%s%s\n", t.term.c_str(),
+    std::snprintf(buf, sizeof buf, "  %-25s %-10s [%-8s, %-8s]  %-6s %-7s %-6s %s@%s%s\n", t.term.c_str(),
                   fmt(t.value).c_str(), fmt(t.lo).c_str(), fmt(t.hi).c_str(), fmt(t.off).c_str(), fmt(t.lr).c_str(),
                   fmt(t.p_value, 2).c_str(), fmt(t.power, 2).c_str(), fmt(t.power_size, 3).c_str(),
                   t.added ? "  ADDED" : t.partial ? "  PARTIAL (not named: see the verdict)" : "");

@@ -94,6 +94,16 @@ Status check_synth_spec(const SynthSpec& spec) {
                                          ": scale in (0, 10], offset finite, speed_power in [0, 3], "
                                          "moisture_bump in (-1, 9]");
   }
+  if (!std::isnan(spec.adhesion_exponent)) {  // asked for (an infinity is refused below)
+    if (!(spec.adhesion_exponent >= 0 && spec.adhesion_exponent <= 4))
+      return invalid_argument("adhesion_exponent", "the coarse-graining exponent lies in [0, 4] (area 2, volume 3)");
+    if (!(spec.adhesion_noise > 0 && spec.adhesion_noise <= 2))
+      return invalid_argument("adhesion_noise", "a relative noise in (0, 2]");
+    if (!std::isfinite(spec.adhesion_log10_factor) || !(spec.log10_coarse_grain_ratio > 0))
+      return invalid_argument("adhesion_exponent", "measured adhesion rows need the model's coarse-graining (its "
+                                                   "d_model / d_real and adhesion scaling), which this simulator "
+                                                   "does not give");
+  }
   if (spec.replicates < 1 || spec.replicates > 64) return invalid_argument("replicates", "1..64");
   if (!(spec.noise_scale >= 0 && spec.noise_scale <= 100)) return invalid_argument("noise_scale", "0..100");
   for (double n : spec.rps)
@@ -206,8 +216,26 @@ Result<SynthResult> synthesize(const SynthSpec& spec, Simulator& sim) {
     row.source = "synth";
     out.dataset.rows.push_back(row);
   }
+  // The grains' adhesion, after every other row so that those rows' draws do not depend on it.
+  if (std::isfinite(spec.adhesion_exponent)) {
+    const double to_grains =
+        std::pow(10.0, spec.adhesion_log10_factor - spec.adhesion_exponent * spec.log10_coarse_grain_ratio);
+    for (double m : spec.moisture_pct) {
+      Measurement row;
+      row.moisture_pct = m;
+      row.observable = "adhesion_force_n";
+      const double grains = interp(spec.adhesion_moisture_pct, spec.adhesion_n, m, true) * to_grains;
+      row.value = std::clamp(grains * std::exp(spec.adhesion_noise * z(rng)), 1e-12, 1.0);
+      row.uncertainty = spec.adhesion_noise * row.value;
+      row.source = "synth";
+      out.dataset.rows.push_back(row);
+    }
+  }
   out.truth = {{"spec", synth_spec_to_json(spec)}, {"levels", levels}, {"simulator", sim.describe()},
                {"note", "the terms and distortions here are NOT declared in the dataset file"}};
+  if (std::isfinite(spec.adhesion_exponent))
+    out.truth["adhesion_link"] = {{"log10_factor", spec.adhesion_log10_factor},
+                                  {"log10_coarse_grain_ratio", spec.log10_coarse_grain_ratio}};
   return out;
 }
 
@@ -216,13 +244,15 @@ nlohmann::json synth_spec_to_json(const SynthSpec& s) {
   for (const auto& t : s.terms) terms.push_back({{"param", t.param}, {"moisture_pct", t.moisture_pct}, {"values", t.values}});
   for (const auto& d : s.distortions) dist.push_back({{"observable", d.observable}, {"kind", d.kind}, {"value", d.value}});
   for (const auto& [k, v] : s.noise) noise[k] = {{"abs", v.first}, {"rel", v.second}};
-  return {{"moisture_pct", s.moisture_pct}, {"adhesion_moisture_pct", s.adhesion_moisture_pct},
+  nlohmann::json j = {{"moisture_pct", s.moisture_pct}, {"adhesion_moisture_pct", s.adhesion_moisture_pct},
           {"adhesion_n", s.adhesion_n},     {"terms", terms},
           {"options", s.options},           {"fixed", s.fixed},
           {"observables", s.observables},   {"rps", s.rps},
           {"reference_rps", s.reference_rps}, {"distortions", dist},
           {"noise", noise},                 {"noise_scale", s.noise_scale},
           {"replicates", s.replicates},     {"seed", s.seed}};
+  if (std::isfinite(s.adhesion_exponent)) j["adhesion_exponent"] = s.adhesion_exponent, j["adhesion_noise"] = s.adhesion_noise;
+  return j;
 }
 
 Result<SynthSpec> synth_spec_from_json(const nlohmann::json& j) {
@@ -249,6 +279,8 @@ Result<SynthSpec> synth_spec_from_json(const nlohmann::json& j) {
     s.noise_scale = j.value("noise_scale", s.noise_scale);
     s.replicates = j.value("replicates", s.replicates);
     s.seed = j.value("seed", s.seed);
+    if (j.contains("adhesion_exponent")) s.adhesion_exponent = j["adhesion_exponent"].get<double>();
+    s.adhesion_noise = j.value("adhesion_noise", s.adhesion_noise);
   } catch (const std::exception& e) {
     return invalid_argument("synth spec", e.what());
   }

@@ -316,6 +316,17 @@ TEST_F(DemctlTest, EmulatorBuildsResumesExportsAndImports) {
   EXPECT_EQ(rj["confirmation"]["points"][0]["experiment"], "repose");
   EXPECT_TRUE(rj.contains("verdict"));
 
+  // A measured grain adhesion is read through the emulator preset's own coarse-graining,
+  // which demctl resolves as the jobs do: at `test` d_model / d_real = 6 mm / 45.4 um.
+  const std::string adh = dir_->file("emu-adhesion.csv");
+  std::ofstream(adh) << "moisture_pct,observable,value,uncertainty\n8,repose_angle_deg,41,1\n8,adhesion_force_n,2e-7,4e-8\n"
+                        "12,repose_angle_deg,50,1\n12,adhesion_force_n,5e-7,1e-7\n";
+  ASSERT_EQ(demctl("import " + adh + " --name emu-adhesion").code, 0);
+  const auto with_adhesion = demctl("loop emu-adhesion --emulator tiny --bootstrap 19 --power-datasets 0");
+  ASSERT_EQ(with_adhesion.code, 0) << with_adhesion.err;
+  EXPECT_NE(with_adhesion.out.find("d_model / d_real = 132.2"), std::string::npos) << with_adhesion.out;
+  EXPECT_NE(with_adhesion.out.find("adhesion_scaling_exponent"), std::string::npos) << with_adhesion.out;
+
   const auto bad_input = demctl("emulator build x --inputs adhesion_force,stickiness");
   EXPECT_EQ(bad_input.code, 2);
   EXPECT_NE(bad_input.err.find("stickiness"), std::string::npos);

@@ -147,6 +147,19 @@ TEST(SynthSpec, RefusesImpossibleSpecsByField) {
   EXPECT_EQ(field([](SynthSpec& s) { s.replicates = 0; }), "replicates");
   EXPECT_EQ(field([](SynthSpec& s) { s.noise_scale = -1; }), "noise_scale");
   EXPECT_EQ(field([](SynthSpec& s) { s.rps = {0}; }), "rps");
+  // Measured grain adhesion: an exponent in [0, 4], a noise in (0, 2], and the model's link.
+  auto linked = [](SynthSpec& s) { s.adhesion_log10_factor = 3.64, s.log10_coarse_grain_ratio = 1.82; };
+  EXPECT_EQ(field([](SynthSpec& s) { s.adhesion_exponent = 2.5; }), "adhesion_exponent");  // no link given
+  EXPECT_EQ(field([&](SynthSpec& s) { linked(s), s.adhesion_exponent = 2.5; }), "accepted");
+  EXPECT_EQ(field([&](SynthSpec& s) { linked(s), s.adhesion_exponent = 9; }), "adhesion_exponent");
+  EXPECT_EQ(field([&](SynthSpec& s) { linked(s), s.adhesion_exponent = INFINITY; }), "adhesion_exponent");
+  EXPECT_EQ(field([&](SynthSpec& s) { linked(s), s.adhesion_exponent = 2, s.adhesion_noise = 0; }), "adhesion_noise");
+}
+
+TEST(Dataset, AGrainAdhesionIsAPositiveForceOfAtMostOneNewton) {
+  EXPECT_TRUE(parse_dataset_csv(std::string(kHeader) + "6,adhesion_force_n,3e-7,6e-8,,,afm,\n").ok());
+  EXPECT_EQ(refused_field(std::string(kHeader) + "6,adhesion_force_n,0,,,,,\n"), "row 2, column value");
+  EXPECT_EQ(refused_field(std::string(kHeader) + "6,adhesion_force_n,2,,,,,\n"), "row 2, column value");
 }
 
 }  // namespace

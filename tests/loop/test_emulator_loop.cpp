@@ -9,7 +9,10 @@
 
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <random>
+#include <string>
+#include <vector>
 
 #include "dem/loop/emulator_loop.hpp"
 
@@ -158,6 +161,139 @@ TEST(EmulatorLoop, OutsideTheModelClass) {
   EXPECT_LE(sigmoid_added, trials / 10);
   EXPECT_LE(other_added, trials / 10);
   EXPECT_GE(other_unexplained, trials * 9 / 10);
+}
+
+// Measured grain adhesion (adhesion_force_n rows). The world's model particles are 3 mm,
+// the real grains 45.4 um, its adhesion input area-scaled (the quick preset's link): a grain
+// pull-off force F_real reads as the input F_real (d_model / d_real)^(p - 2) when the
+// coarse-graining law's exponent is p. 20 % measurement uncertainty on each force.
+constexpr double kLog10Ratio = 1.8201;  // log10(3 mm / 45.4 um)
+
+EmulatorLoopOptions with_link(EmulatorLoopOptions o) {
+  o.adhesion_log10_factor = 2 * kLog10Ratio;  // area scaling
+  o.log10_coarse_grain_ratio = kLog10Ratio;
+  return o;
+}
+
+// Five levels as in dataset(), the chosen observables at each and a measured adhesion.
+Dataset adhesion_dataset(double hidden_mu_r, double exponent, std::uint64_t seed,
+                         const std::vector<std::string>& observables) {
+  Dataset ds;
+  ds.name = "world-adhesion-" + std::to_string(seed);
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> z;
+  const std::map<std::string, double> u = {{"repose_angle_deg", 1.5}, {"porosity", 0.01}, {"alpha_short", 0.3}};
+  auto add = [&](double moisture, const std::string& obs, double value, double unc) {
+    Measurement m;
+    m.moisture_pct = moisture;
+    m.observable = obs;
+    m.value = value;
+    m.uncertainty = unc;
+    m.rps = 0.8;
+    m.row = static_cast<int>(ds.rows.size()) + 2;
+    ds.rows.push_back(m);
+  };
+  for (int l = 0; l < 5; ++l) {
+    const double moisture = 4 + 4 * l, f = force_at(0.2876 + 0.1438 * l);
+    for (const auto& obs : observables) add(moisture, obs, world(obs, f, hidden_mu_r, 0.8) + u.at(obs) * z(rng), u.at(obs));
+    const double grains = f * std::pow(10.0, (2 - exponent) * kLog10Ratio) * std::exp(0.2 * z(rng));
+    add(moisture, "adhesion_force_n", grains, 0.2 * grains);
+  }
+  return ds;
+}
+
+// With a measured adhesion the coarse-graining exponent is a candidate like any term: a
+// world whose grains scale between area and volume (p = 2.5) is named, one at area (the
+// model as built) adds nothing. The rows without the link are not predicted, and say why.
+TEST(EmulatorLoop, MeasuredAdhesionNamesTheCoarseGrainingExponent) {
+  EmulatorLoopOptions o = with_link({});
+  o.bootstrap = 49;
+  o.power_datasets = 0;
+  o.candidates = {"rolling_friction", kAdhesionExponentTerm};
+  const std::vector<std::string> all = {"repose_angle_deg", "porosity", "alpha_short"};
+  const int trials = 50;
+  int named = 0, false_added = 0, covered = 0;
+  double p_sum = 0;
+  for (int t = 0; t < trials; ++t) {
+    o.seed = 1 + static_cast<std::uint64_t>(t);
+    auto hidden = run_emulator_loop(adhesion_dataset(0.0, 2.5, 2000 + t, all), emulator(), o);
+    ASSERT_TRUE(hidden.ok()) << hidden.error().to_string();
+    for (const auto& s : hidden->terms)
+      if (s.added && s.term == kAdhesionExponentTerm) {
+        ++named;
+        p_sum += s.value;
+        covered += s.lo <= 2.5 && 2.5 <= s.hi;
+      }
+    auto null = run_emulator_loop(adhesion_dataset(0.0, 2.0, 2500 + t, all), emulator(), o);
+    ASSERT_TRUE(null.ok());
+    false_added += any_added(*null);
+  }
+  std::printf("hidden coarse-graining exponent 2.5: named in %d of %d (mean %.3f, interval holds 2.5 in %d); "
+              "exponent 2 (as built): a term added in %d of %d\n",
+              named, trials, named ? p_sum / named : 0.0, covered, false_added, trials);
+  EXPECT_GE(named, trials * 8 / 10) << "power";
+  ASSERT_GT(named, 0);
+  EXPECT_NEAR(p_sum / named, 2.5, 0.1);
+  EXPECT_GE(covered, named * 8 / 10);
+  EXPECT_LE(false_added, trials / 10) << "false positives";
+
+  auto rep = run_emulator_loop(adhesion_dataset(0.0, 2.5, 7, all), emulator(), o);
+  ASSERT_TRUE(rep.ok());
+  ASSERT_EQ(rep->cross.size(), 3u);  // the heap, the feeders, and the measured adhesion predicting both
+  EXPECT_EQ(rep->cross[2].fitted_on, "adhesion");
+  EXPECT_EQ(rep->cross[2].n, 15);
+  EXPECT_LT(rep->cross[2].z_rms_final, 0.5 * rep->cross[2].z_rms_base) << rep->text();
+  EXPECT_NE(rep->text().find("tie the real grains' force to the model's"), std::string::npos);
+
+  EmulatorLoopOptions unlinked = o;  // the caller did not say how the model scales adhesion
+  unlinked.adhesion_log10_factor = kNan;
+  unlinked.candidates = {"rolling_friction"};
+  auto without = run_emulator_loop(adhesion_dataset(0.0, 2.5, 7, all), emulator(), unlinked);
+  ASSERT_TRUE(without.ok());
+  EXPECT_EQ(without->not_predicted.size(), 5u);
+  EXPECT_NE(without->not_predicted[0].find("coarse-graining"), std::string::npos);
+  unlinked.candidates = {kAdhesionExponentTerm};
+  EXPECT_FALSE(run_emulator_loop(adhesion_dataset(0.0, 2.5, 7, all), emulator(), unlinked).ok());
+}
+
+// One heap angle a level is not testable alone (five rows, five adhesions); with the
+// grains' adhesion measured at each level a hidden rolling resistance is named on it.
+TEST(EmulatorLoop, MeasuredAdhesionMakesOneRowALevelTestable) {
+  EmulatorLoopOptions o = with_link({});
+  o.bootstrap = 49;
+  o.power_datasets = 0;
+  o.candidates = {"rolling_friction"};
+  const int trials = 50;
+  int named = 0, false_added = 0;
+  double mu_sum = 0;
+  for (int t = 0; t < trials; ++t) {
+    o.seed = 1 + static_cast<std::uint64_t>(t);
+    auto hidden = run_emulator_loop(adhesion_dataset(0.2, 2.0, 3000 + t, {"repose_angle_deg"}), emulator(), o);
+    ASSERT_TRUE(hidden.ok()) << hidden.error().to_string();
+    if (any_added(*hidden)) ++named, mu_sum += hidden->terms[0].value;
+    auto null = run_emulator_loop(adhesion_dataset(0.0, 2.0, 3500 + t, {"repose_angle_deg"}), emulator(), o);
+    ASSERT_TRUE(null.ok());
+    false_added += any_added(*null);
+  }
+  std::printf("one angle a level + measured adhesion, hidden mu_r = 0.2: named in %d of %d (mean %.3f); "
+              "nothing hidden: a term added in %d of %d\n",
+              named, trials, named ? mu_sum / named : 0.0, false_added, trials);
+  EXPECT_GE(named, trials * 8 / 10) << "power";
+  ASSERT_GT(named, 0);
+  EXPECT_NEAR(mu_sum / named, 0.2, 0.05);
+  EXPECT_LE(false_added, trials / 10) << "false positives";
+
+  Dataset angles_only = adhesion_dataset(0.2, 2.0, 7, {"repose_angle_deg"});
+  std::erase_if(angles_only.rows, [](const Measurement& m) { return m.observable == "adhesion_force_n"; });
+  auto rep = run_emulator_loop(angles_only, emulator(), o);
+  ASSERT_TRUE(rep.ok());
+  EXPECT_TRUE(rep->terms.empty());
+  // Offered both, the rolling resistance is chosen over a mis-scaled adhesion: lifting the
+  // steepest heaps by a shift of adhesion alone runs past the emulator's adhesion range.
+  o.candidates = {"rolling_friction", kAdhesionExponentTerm};
+  auto both = run_emulator_loop(adhesion_dataset(0.2, 2.0, 7, {"repose_angle_deg"}), emulator(), o);
+  ASSERT_TRUE(both.ok());
+  EXPECT_EQ(both->final_model.term, "rolling_friction") << both->text();
 }
 
 TEST(EmulatorLoop, ReportsItsOwnPowerFalsePositivesAndCrossPrediction) {

@@ -112,6 +112,31 @@ TEST(Loop, TruthIsNotInTheDataset) {
   EXPECT_EQ(back->rows.size(), syn->dataset.rows.size());
 }
 
+// `--measure-adhesion`: one adhesion_force_n row a level, the true adhesion read through the
+// coarse-graining law, appended after the other rows, whose values do not change.
+TEST(Loop, SynthMeasuresTheGrainsAdhesionThroughTheCoarseGrainingLaw) {
+  SynthSpec spec;
+  spec.noise_scale = 0;  // exact values, to check the law
+  StandinSimulator sim;
+  auto plain = synthesize(spec, sim);
+  ASSERT_TRUE(plain.ok());
+  spec.adhesion_exponent = 2.5;
+  spec.adhesion_noise = 1e-9;
+  spec.adhesion_log10_factor = 2 * 1.82, spec.log10_coarse_grain_ratio = 1.82;
+  auto with = synthesize(spec, sim);
+  ASSERT_TRUE(with.ok()) << with.error().to_string();
+  ASSERT_EQ(with->dataset.rows.size(), plain->dataset.rows.size() + spec.moisture_pct.size());
+  for (size_t i = 0; i < plain->dataset.rows.size(); ++i)
+    EXPECT_EQ(with->dataset.rows[i].value, plain->dataset.rows[i].value);
+  const auto& first = with->dataset.rows[plain->dataset.rows.size()];
+  EXPECT_EQ(first.observable, "adhesion_force_n");
+  EXPECT_EQ(first.moisture_pct, 4);
+  // At 4 % the truth is 2e-8 N on the model's input: the grains' force 2e-8 x 10^(3.64 - 2.5 x 1.82).
+  EXPECT_NEAR(first.value, 2e-8 * std::pow(10.0, 3.64 - 2.5 * 1.82), 1e-6 * first.value);
+  EXPECT_TRUE(with->truth.contains("adhesion_link"));
+  EXPECT_EQ(with->truth["spec"]["adhesion_exponent"].get<double>(), 2.5);
+}
+
 TEST(Loop, ReproducibleAndReported) {
   SynthSpec spec;
   spec.seed = 5;

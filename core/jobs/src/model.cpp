@@ -4,6 +4,29 @@
 #include <sstream>
 
 #include "dem/contact/restitution.hpp"
+#include "dem/jobs/run_job.hpp"
+
+namespace dem::jobs {
+
+AdhesionScaling adhesion_scaling(const v1::Params& p) {
+  AdhesionScaling s;
+  s.coarse_grain_ratio = p.particle_diameter() / p.real_particle_diameter();
+  // Coarse-graining of the constant adhesion force (an explicit, recorded choice): with
+  // the contact area from the real powder ("area", the default, (d_model/d_real)^2: the
+  // bulk cohesive stress ~ F/d^2, hence the flow index, is the real powder's), as given
+  // ("none", what the seed did at its size), with the particle weight at the size the
+  // forces are given for ("bond", (d_model/adhesion_reference_diameter)^3: the Bond number
+  // F_adh / m g of the seed's model particles) or with the real powder's weight ("volume",
+  // ^3, the real powder's Bond number). docs/physics.md gives the reasons.
+  const std::string& scaling = p.adhesion_scaling();
+  s.factor = scaling == "bond"     ? std::pow(p.particle_diameter() / p.adhesion_reference_diameter(), 3)
+             : scaling == "area"   ? std::pow(s.coarse_grain_ratio, 2)
+             : scaling == "volume" ? std::pow(s.coarse_grain_ratio, 3)
+                                   : 1.0;
+  return s;
+}
+
+}  // namespace dem::jobs
 
 namespace dem::jobs::detail {
 namespace {
@@ -40,19 +63,10 @@ Result<Model> make_model(const v1::Params& p) {
   SystemConfig& c = m.config;
   c.density = p.density();
   m.diameter = p.particle_diameter();
-  m.coarse_grain_ratio = p.particle_diameter() / p.real_particle_diameter();
-  // Coarse-graining of the constant adhesion force (an explicit, recorded choice): with
-  // the contact area from the real powder ("area", the default, (d_model/d_real)^2: the
-  // bulk cohesive stress ~ F/d^2, hence the flow index, is the real powder's), as given
-  // ("none", what the seed did at its size), with the particle weight at the size the
-  // forces are given for ("bond", (d_model/adhesion_reference_diameter)^3: the Bond number
-  // F_adh / m g of the seed's model particles) or with the real powder's weight ("volume",
-  // ^3, the real powder's Bond number). docs/physics.md gives the reasons.
+  const AdhesionScaling given_to_model = adhesion_scaling(p);
+  m.coarse_grain_ratio = given_to_model.coarse_grain_ratio;
+  m.adhesion_factor = given_to_model.factor;
   const std::string& scaling = p.adhesion_scaling();
-  m.adhesion_factor = scaling == "bond"     ? std::pow(p.particle_diameter() / p.adhesion_reference_diameter(), 3)
-                      : scaling == "area"   ? std::pow(m.coarse_grain_ratio, 2)
-                      : scaling == "volume" ? std::pow(m.coarse_grain_ratio, 3)
-                                            : 1.0;
 
   apply_contact_terms(p, c.pp, c.pw);
   c.pp.adhesion_force *= m.adhesion_factor;

@@ -19,6 +19,7 @@ struct SynthFlags {
   std::uint64_t seed = 1;
   double noise_scale = 1.0;
   int replicates = 0;  // 0: the spec's (4)
+  double adhesion_exponent = kNan, adhesion_noise = kNan;  // NaN: the spec's
 };
 void add_synth_flags(CLI::App& app, SynthFlags& flags);
 // The SynthSpec the flags describe (the --spec file first, then the flags over it).

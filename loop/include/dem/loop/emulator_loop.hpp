@@ -26,6 +26,12 @@
 
 namespace dem::loop {
 
+// The candidate that links measured grain adhesion (`adhesion_force_n` rows) to the
+// model's: the coarse-graining exponent p of F_model = F_real (d_model / d_real)^p, between
+// area (2) and volume (3) scaling, the Bond number's law. Not an emulator input: it moves
+// only the adhesion rows' prediction.
+inline constexpr char kAdhesionExponentTerm[] = "adhesion_scaling_exponent";
+
 struct EmulatorLoopOptions {
   int bootstrap = 199;        // null datasets of the LR test (smallest p: 1 / (B + 1))
   int power_datasets = 200;   // per scenario, for the false-positive rate and each power
@@ -34,6 +40,12 @@ struct EmulatorLoopOptions {
   bool heldout = true;        // score every model on rows left out one at a time
   // Candidate terms by emulator input; empty: every input but adhesion_force and rps.
   std::vector<std::string> candidates;
+  // For `adhesion_force_n` rows, the adhesion of the real grains: the emulator's adhesion
+  // input F is the model's force F 10^adhesion_log10_factor (its preset's adhesion_scaling),
+  // and log10_coarse_grain_ratio is log10(d_model / d_real). NaN: not known to the caller,
+  // and such rows are not predicted.
+  double adhesion_log10_factor = kNan;
+  double log10_coarse_grain_ratio = kNan;
 };
 
 // One row as the model sees it.
@@ -91,7 +103,7 @@ struct TermScore {
 };
 
 struct CrossPrediction {
-  std::string fitted_on, predicted;  // "repose", "feeders"
+  std::string fitted_on, predicted;  // "repose", "feeders", "adhesion" (measured grain adhesion)
   int n = 0;
   double z_rms_base = kNan, z_rms_final = kNan;
 };

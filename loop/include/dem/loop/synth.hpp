@@ -48,6 +48,14 @@ struct SynthSpec {
   double noise_scale = 1.0;
   int replicates = 4;  // seeds averaged per simulated point
   std::uint64_t seed = 1;
+  // Measured grain adhesion: an adhesion_force_n row at every level when the exponent is
+  // given, the true adhesion read as the real grains' through the coarse-graining law
+  // F_model = F_real (d_model / d_real)^exponent, with this relative (log-normal) noise. The
+  // model's side of that law (emulator_loop.hpp's two link figures) comes from the caller,
+  // who resolves the model's spec; it is not part of the spec file.
+  double adhesion_exponent = kNan;
+  double adhesion_noise = 0.2;
+  double adhesion_log10_factor = kNan, log10_coarse_grain_ratio = kNan;
 };
 
 struct SynthResult {

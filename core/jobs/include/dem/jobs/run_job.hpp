@@ -62,6 +62,14 @@ Result<CostEstimate> estimate_cost(const v1::JobSpec& resolved);
 // provenance (resolved spec, spec hash, code version, seed, preset, wall time, ...).
 Result<v1::JobResult> run_job(const v1::JobSpec& spec, const RunControl& control);
 
+// How a resolved spec's given adhesion forces reach its model particles: the model's force
+// is the given one times `factor` (params.adhesion_scaling), at the coarse-graining ratio
+// d_model / d_real. The jobs build their model with it.
+struct AdhesionScaling {
+  double factor = 1, coarse_grain_ratio = 1;
+};
+AdhesionScaling adhesion_scaling(const v1::Params& resolved);
+
 // Canonical JSON of a resolved spec and its SHA-256, the cache key of a result.
 std::string canonical_spec_json(const v1::JobSpec& resolved);
 std::string spec_hash(const v1::JobSpec& resolved);
