@@ -96,6 +96,25 @@ TEST_F(DemctlTest, AnOversizeDatasetIsRefusedBeforeItIsRead) {
   EXPECT_NE(r.err.find("at most 2 MiB (2097152 bytes)"), std::string::npos) << r.err;
 }
 
+// `synth --measure-adhesion`: the grains' adhesion at every level, read through the
+// preset's own coarse-graining (at `test` d_model / d_real = 6 mm / 45.4 um, area scaling),
+// which the truth file records; a careless exponent is a usage error.
+TEST_F(DemctlTest, SynthMeasuresTheGrainsAdhesionAtThePresetsCoarseGraining) {
+  const std::string csv = dir_->file("adh.csv"), truth = dir_->file("adh.json");
+  const std::string base = "synth --out " + csv + " --truth " + truth +
+                           " --moisture 4,12 --observables repose_angle_deg --replicates 1 --preset test";
+  EXPECT_EQ(demctl(base + " --measure-adhesion 7").code, 2);
+  const auto made = demctl(base + " --measure-adhesion 2.5 --adhesion-noise 0.001");
+  ASSERT_EQ(made.code, 0) << made.err;
+  const std::string rows = read_all(csv);
+  EXPECT_EQ(std::count(rows.begin(), rows.end(), '\n'), 5) << rows;  // header, 2 angles, 2 adhesions
+  EXPECT_NE(rows.find("adhesion_force_n"), std::string::npos) << rows;
+  std::ifstream in(truth);
+  const auto t = nlohmann::json::parse(in);
+  EXPECT_NEAR(t["adhesion_link"]["log10_coarse_grain_ratio"].get<double>(), std::log10(0.006 / 4.54e-5), 1e-9);
+  EXPECT_NEAR(t["adhesion_link"]["log10_factor"].get<double>(), 2 * std::log10(0.006 / 4.54e-5), 1e-9);
+}
+
 TEST_F(DemctlTest, SubmitWaitPrintsResultsAndFailedJobsExitOne) {
   ASSERT_NE(port_, 0);
   const auto ok = demctl("submit repose --preset test --set sim_time=0.1 --wait --format json");
