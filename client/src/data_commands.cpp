@@ -113,6 +113,9 @@ class SynthCommand final : public Command {
   void add_options(CLI::App& sub) override {
     loop::add_synth_flags(sub, synth_);
     add_dem_flags(sub, dem_);
+    sub.add_option("--emulator", dem_.emulator,
+                   "make it from this stored emulator instead of the DEM (a reduced model: seconds, no runs; "
+                   "the truth file says so)");
     sub.add_option("--import", import_as_, "also store the dataset on the server under this name");
   }
   int run(Session& s) override {

@@ -5,6 +5,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <sstream>
 
 #include "dem/jobs/params_text.hpp"
@@ -307,12 +308,25 @@ int synth_command(Connection& c, const loop::SynthFlags& flags, const DemLoopFla
   loop::OptionMap fixed_options;
   if (!split_sets(dem.sets, spec->fixed, fixed_options)) return kExitUsage;
   for (const auto& [k, v] : fixed_options) spec->options.emplace(k, v);
+  // The DEM through demd, or a stored emulator of it (then of the emulator's preset).
+  std::unique_ptr<loop::Simulator> sim;
+  std::string preset = dem.preset;
+  if (!dem.emulator.empty()) {
+    auto data = fetch_emulator(c, dem.emulator);
+    if (!data.ok()) return std::cerr << "demctl: --emulator: " << data.error().to_string() << "\n", kExitJobFailed;
+    auto em = loop::Emulator::fit(*data);
+    if (!em.ok()) return std::cerr << "demctl: --emulator: " << em.error().to_string() << "\n", kExitJobFailed;
+    preset = data->preset;
+    for (const auto& [k, v] : data->fixed_params) spec->fixed.emplace(k, v);
+    sim = std::make_unique<loop::EmulatorSimulator>(std::move(*em));
+  } else {
+    sim = make_simulator(c, dem, "synth " + flags.out);
+  }
   if (!std::isnan(spec->adhesion_exponent)) {  // the grains' adhesion rows need the model's side of the law
-    auto link = adhesion_link(dem.preset, spec->fixed, spec->options);
+    auto link = adhesion_link(preset, spec->fixed, spec->options);
     if (!link.ok()) return std::cerr << "demctl: --measure-adhesion: " << link.error().to_string() << "\n", kExitUsage;
     std::tie(spec->adhesion_log10_factor, spec->log10_coarse_grain_ratio) = *link;
   }
-  auto sim = make_simulator(c, dem, "synth " + flags.out);
   auto res = loop::synthesize(*spec, *sim);
   if (!res.ok()) return std::cerr << "demctl: synth failed: " << res.error().to_string() << "\n", kExitJobFailed;
   res->truth["simulator"] = sim->describe();

@@ -346,6 +346,20 @@ TEST_F(DemctlTest, EmulatorBuildsResumesExportsAndImports) {
   EXPECT_NE(with_adhesion.out.find("d_model / d_real = 132.2"), std::string::npos) << with_adhesion.out;
   EXPECT_NE(with_adhesion.out.find("adhesion_scaling_exponent"), std::string::npos) << with_adhesion.out;
 
+  // A dataset made from the emulator instead of the DEM: no job submitted, and its truth
+  // file says which reduced model made it.
+  const int jobs_before = static_cast<int>(nlohmann::json::parse(demctl("--format json list --limit 1000").out).size());
+  const std::string made = dir_->file("from-emu.csv"), made_truth = dir_->file("from-emu.json");
+  const auto from_emulator = demctl("synth --emulator tiny --out " + made + " --truth " + made_truth +
+                                    " --moisture 8,12 --observables repose_angle_deg,porosity --measure-adhesion 2.5");
+  ASSERT_EQ(from_emulator.code, 0) << from_emulator.err;
+  std::ifstream tin(made_truth);
+  const auto truth = nlohmann::json::parse(tin);
+  EXPECT_EQ(truth["simulator"]["emulator"], "tiny");
+  EXPECT_NE(truth["simulator"]["simulator"].get<std::string>().find("reduced model"), std::string::npos);
+  EXPECT_NEAR(truth["adhesion_link"]["log10_coarse_grain_ratio"].get<double>(), std::log10(0.006 / 4.54e-5), 1e-9);
+  EXPECT_EQ(static_cast<int>(nlohmann::json::parse(demctl("--format json list --limit 1000").out).size()), jobs_before);
+
   const auto bad_input = demctl("emulator build x --inputs adhesion_force,stickiness");
   EXPECT_EQ(bad_input.code, 2);
   EXPECT_NE(bad_input.err.find("stickiness"), std::string::npos);
