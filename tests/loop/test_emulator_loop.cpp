@@ -209,6 +209,7 @@ TEST(EmulatorLoop, MeasuredAdhesionNamesTheCoarseGrainingExponent) {
   EmulatorLoopOptions o = with_link({});
   o.bootstrap = 49;
   o.power_datasets = 0;
+  o.heldout = false;  // the decision alone over the trials; the report below is scored in full
   o.candidates = {"rolling_friction", kAdhesionExponentTerm};
   const std::vector<std::string> all = {"repose_angle_deg", "porosity", "alpha_short"};
   const int trials = 50;
@@ -237,8 +238,10 @@ TEST(EmulatorLoop, MeasuredAdhesionNamesTheCoarseGrainingExponent) {
   EXPECT_GE(covered, named * 8 / 10);
   EXPECT_LE(false_added, trials / 10) << "false positives";
 
+  o.heldout = true;
   auto rep = run_emulator_loop(adhesion_dataset(0.0, 2.5, 7, all), emulator(), o);
   ASSERT_TRUE(rep.ok());
+  EXPECT_LT(rep->final_heldout.z_rms, 0.5 * rep->base_heldout.z_rms) << rep->text();
   ASSERT_EQ(rep->cross.size(), 3u);  // the heap, the feeders, and the measured adhesion predicting both
   EXPECT_EQ(rep->cross[2].fitted_on, "adhesion");
   EXPECT_EQ(rep->cross[2].n, 15);
@@ -262,6 +265,7 @@ TEST(EmulatorLoop, MeasuredAdhesionMakesOneRowALevelTestable) {
   EmulatorLoopOptions o = with_link({});
   o.bootstrap = 49;
   o.power_datasets = 0;
+  o.heldout = false;
   o.candidates = {"rolling_friction"};
   const int trials = 50;
   int named = 0, false_added = 0;
