@@ -13,7 +13,9 @@
 //   - cross-experiment prediction: adhesion fitted to one family of observables (the
 //     heap) predicts the other (the feeders), and back;
 // and, for this dataset's design, the decision's false-positive rate and each term's
-// power, measured on datasets simulated from the fitted models.
+// power, measured on datasets simulated from the fitted models. Measured grain adhesion
+// (adhesion_force_n rows) is predicted from each level's adhesion through the
+// coarse-graining law, whose exponent is then a candidate too (kAdhesionExponentTerm).
 #include "dem/loop/dataset.hpp"
 #include "dem/loop/emulator.hpp"
 #include "dem/loop/simulator.hpp"
