@@ -1,6 +1,7 @@
 #include "loop_commands.hpp"
 #include "session.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <iostream>
@@ -225,10 +226,15 @@ int run_emulator_loop_command(Connection& c, const v1::Dataset& d, const loop::D
   auto em = loop::Emulator::fit(*data);
   if (!em.ok()) return std::cerr << "demctl: --emulator: " << em.error().to_string() << "\n", kExitJobFailed;
   loop::EmulatorLoopOptions o;
-  if (auto link = adhesion_link(data->preset, data->fixed_params, data->fixed_options); link.ok())
-    std::tie(o.adhesion_log10_factor, o.log10_coarse_grain_ratio) = *link;
-  else  // measured adhesion rows are then not predicted, and the report says why
-    std::cerr << "demctl: the emulator's coarse-graining: " << link.error().to_string() << "\n";
+  const bool adhesion_measured = std::any_of(ds.rows.begin(), ds.rows.end(), [](const loop::Measurement& m) {
+    return m.observable == "adhesion_force_n";
+  });
+  if (adhesion_measured) {  // the rows are read through the model's coarse-graining
+    if (auto link = adhesion_link(data->preset, data->fixed_params, data->fixed_options); link.ok())
+      std::tie(o.adhesion_log10_factor, o.log10_coarse_grain_ratio) = *link;
+    else  // the rows are then not predicted, and the report says so
+      std::cerr << "demctl: the emulator's coarse-graining: " << link.error().to_string() << "\n";
+  }
   o.bootstrap = dem.bootstrap;
   o.power_datasets = dem.power_datasets;
   // The loop's candidate names, or the emulator's inputs.
@@ -317,6 +323,7 @@ int synth_command(Connection& c, const loop::SynthFlags& flags, const DemLoopFla
     auto em = loop::Emulator::fit(*data);
     if (!em.ok()) return std::cerr << "demctl: --emulator: " << em.error().to_string() << "\n", kExitJobFailed;
     preset = data->preset;
+    // The emulator's fixed Params are the model's: in the truth file and in its coarse-graining.
     for (const auto& [k, v] : data->fixed_params) spec->fixed.emplace(k, v);
     sim = std::make_unique<loop::EmulatorSimulator>(std::move(*em));
   } else {

@@ -365,7 +365,7 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
         continue;
       }
       // The dataset refuses a force <= 0; a relative uncertainty is an sd of log10.
-      const double u = m.uncertainty > 0 ? m.uncertainty : 0.2 * m.value;
+      const double u = m.uncertainty > 0 ? m.uncertainty : find_observable(name)->default_rel_uncertainty * m.value;
       keep(Family::kAdhesion, nullptr, std::log10(m.value), u / (m.value * std::log(10.0)), u);
       continue;
     }
