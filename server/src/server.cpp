@@ -6,6 +6,7 @@
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/file.h>
+#include <sys/stat.h>
 
 #include <unistd.h>
 
@@ -82,42 +83,64 @@ class CreatedOnFailure {
 };
 
 // One demd per database: a second one would take the first's RUNNING jobs for a crash's,
-// requeue them and run them twice. An advisory lock on "<db>.lock", which the kernel
-// drops when the holder dies, so a crash never leaves the database locked.
+// requeue them and run them twice, and through a hard link (its own WAL) lose confirmed
+// writes. So the lock is on the database file itself, an advisory flock the kernel holds
+// per file, not per name: a symlink, a hard link or a deleted "<db>.lock" reach the same
+// lock. The kernel drops it when the holder dies, so a crash never leaves the database
+// locked. "<db>.lock" is still taken too, so a demd of an older version sees this one.
+// (flock and SQLite's own fcntl locks are independent; the descriptor stays open until the
+// store has closed, so closing it never drops SQLite's.)
 class DatabaseLock {
  public:
   DatabaseLock() = default;
   DatabaseLock(const DatabaseLock&) = delete;
   DatabaseLock& operator=(const DatabaseLock&) = delete;
   ~DatabaseLock() {
-    if (fd_ >= 0) ::close(fd_);
+    for (int fd : fds_) ::close(fd);
   }
 
   Status take(const std::string& db_path) {
     if (db_path.empty() || db_path == ":memory:") return Status{};
-    const std::string path = db_path + ".lock";
-    fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-    if (fd_ < 0) {
-      return Error{Error::Code::kFailedPrecondition, "db",
-                          "cannot open the lock file " + path + ": " + std::strerror(errno)};
-    }
-    if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
-      const int err = errno;
-      ::close(fd_);
-      fd_ = -1;
-      if (err == EWOULDBLOCK) {
+    struct stat st {};
+    if (::stat(db_path.c_str(), &st) == 0) {
+      if (!S_ISREG(st.st_mode))
+        return Error{Error::Code::kFailedPrecondition, "db", db_path + " is not a regular file"};
+      // Refused at start, not served: root could write it anyway, and a server that reports
+      // SERVING while every write fails loses what it is sent.
+      if ((st.st_mode & (S_IWUSR | S_IWGRP | S_IWOTH)) == 0 || ::access(db_path.c_str(), W_OK) != 0)
         return Error{Error::Code::kFailedPrecondition, "db",
-                            "another demd is serving " + db_path + " (it holds " + path +
-                                "); stop it first, or give this one its own --db"};
-      }
+                     db_path + " is read-only (mode " + octal(st.st_mode & 07777) +
+                         "): demd writes its queue and results there; give it a writable database"};
+    }
+    const std::string dir = std::filesystem::path(db_path).parent_path().string();
+    if (::access(dir.empty() ? "." : dir.c_str(), W_OK) != 0)
       return Error{Error::Code::kFailedPrecondition, "db",
-                          "cannot lock " + path + ": " + std::strerror(err)};
+                   "the folder of " + db_path + " is not writable (SQLite keeps its journal beside the database)"};
+    for (const std::string& path : {db_path, db_path + ".lock"}) {
+      const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+      if (fd < 0)
+        return Error{Error::Code::kFailedPrecondition, "db", "cannot open " + path + ": " + std::strerror(errno)};
+      if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+        const int err = errno;
+        ::close(fd);
+        if (err == EWOULDBLOCK)
+          return Error{Error::Code::kFailedPrecondition, "db",
+                       "another demd is serving " + db_path + " (it holds the lock on " + path +
+                           ", the same file under any name or link); stop it first, or give this one its own --db"};
+        return Error{Error::Code::kFailedPrecondition, "db", "cannot lock " + path + ": " + std::strerror(err)};
+      }
+      fds_.push_back(fd);
     }
     return Status{};
   }
 
  private:
-  int fd_ = -1;
+  static std::string octal(unsigned mode) {
+    char buf[16];
+    std::snprintf(buf, sizeof buf, "%04o", mode);
+    return buf;
+  }
+  std::vector<int> fds_;
 };
 
 }  // namespace
@@ -310,6 +333,9 @@ Result<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config,
     opt.pem_key_cert_pairs.push_back({tls->key, tls->cert});
     creds = grpc::SslServerCredentials(opt);
   }
+  // One server a port: with SO_REUSEPORT (gRPC's default on Linux) a second demd would
+  // start on a port another holds and the kernel would split the clients between two databases.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.AddListeningPort(config.listen, creds, &impl->port);
   builder.RegisterService(impl->service.get());
   builder.SetMaxSendMessageSize(kMaxSendBytes);

@@ -118,6 +118,63 @@ TEST(FaultStart, InsecureModesAreRefusedOffLoopback) {
 
 // A start that fails (here: an address of no interface of this machine, TEST-NET-1)
 // creates neither the database nor the checkpoint folder.
+// The lock used to be on the path "<db>.lock": a second demd through a symlink or a hard
+// link to the database, or after the lock file was deleted, started, requeued the first
+// one's jobs, and through a hard link (its own WAL) lost confirmed imports. The lock is on
+// the database file now, whatever its name.
+TEST_F(FaultTest, ASecondDemdThroughALinkOrWithoutTheLockFileIsRefused) {
+  start();
+  server::ServerConfig c;
+  c.listen = "127.0.0.1:0";
+  c.plaintext = c.no_auth = true;
+  std::filesystem::create_symlink(dir_.file("jobs.db"), dir_.file("sym.db"));
+  std::filesystem::create_hard_link(dir_.file("jobs.db"), dir_.file("hard.db"));
+  for (const char* name : {"sym.db", "hard.db"}) {
+    c.db_path = dir_.file(name);
+    auto second = server::DemServer::start(c, std::make_unique<FakeExecutor>());
+    ASSERT_FALSE(second.ok()) << name;
+    EXPECT_NE(second.error().message.find("another demd"), std::string::npos) << second.error().message;
+  }
+  std::filesystem::remove(dir_.file("jobs.db.lock"));
+  c.db_path = dir_.file("jobs.db");
+  auto third = server::DemServer::start(c, std::make_unique<FakeExecutor>());
+  ASSERT_FALSE(third.ok()) << "started once the lock file was deleted";
+  EXPECT_NE(third.error().message.find("another demd"), std::string::npos) << third.error().message;
+}
+
+// gRPC listens with SO_REUSEPORT by default: a second demd on the port of a running one
+// started and the kernel split the clients between two databases.
+TEST_F(FaultTest, ASecondDemdOnAPortInUseIsRefused) {
+  start();
+  server::ServerConfig c;
+  c.db_path = dir_.file("other.db");
+  c.listen = "127.0.0.1:" + std::to_string(server_->port());
+  c.plaintext = c.no_auth = true;
+  auto second = server::DemServer::start(c, std::make_unique<FakeExecutor>());
+  ASSERT_FALSE(second.ok());
+  EXPECT_EQ(second.error().field, "listen");
+}
+
+// A database of mode 0444 used to start a server that said SERVING while every write failed.
+TEST(FaultStart, AReadOnlyDatabaseIsRefusedAtStart) {
+  TempDir dir;
+  const std::string path = dir.file("jobs.db");
+  {
+    auto store = server::Store::open(path);
+    ASSERT_TRUE(store.ok()) << store.error().to_string();
+  }
+  std::filesystem::permissions(path, std::filesystem::perms::owner_read | std::filesystem::perms::group_read |
+                                         std::filesystem::perms::others_read);
+  server::ServerConfig c;
+  c.db_path = path;
+  c.listen = "127.0.0.1:0";
+  c.plaintext = c.no_auth = true;
+  auto s = server::DemServer::start(c, std::make_unique<FakeExecutor>());
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.error().field, "db");
+  EXPECT_NE(s.error().message.find("read-only"), std::string::npos) << s.error().message;
+}
+
 TEST(FaultStart, AFailedStartLeavesNothingBehind) {
   TempDir dir;
   server::ServerConfig c;
