@@ -82,6 +82,24 @@ class LoopCommand final : public Command {
     sub.add_option("--bootstrap", dem_.bootstrap, "with --emulator: null datasets of the likelihood-ratio test")
         ->check(CLI::Range(19, 100000))
         ->capture_default_str();
+    sub.add_option("--bootstrap-refine", dem_.bootstrap_refine,
+                   "with --emulator: where p falls within 0.01..0.1 the null grows to this many datasets")
+        ->check(CLI::Range(0, 100000))
+        ->capture_default_str();
+    sub.add_option("--discrepancy", dem_.discrepancy,
+                   "with --emulator: OBSERVABLE=SD, a stated model discrepancy added to every such row's variance "
+                   "(repeatable)");
+    sub.add_option("--waves", dem_.waves,
+                   "with --emulator: waves that run the DEM at the decision's points, add the runs to the emulator "
+                   "(stored on the server, grown) and decide again (0: decide once)")
+        ->check(CLI::Range(0, 20))
+        ->capture_default_str();
+    sub.add_option("--wave-runs", dem_.wave_runs, "with --waves: DEM runs a wave at most")
+        ->check(CLI::Range(1, 1000))
+        ->capture_default_str();
+    sub.add_option("--run-budget", dem_.run_budget, "with --waves: DEM runs of all waves at most")
+        ->check(CLI::Range(0, 10000))
+        ->capture_default_str();
     sub.add_flag("--confirm", dem_.confirm,
                  "with --emulator: run the chosen model on the DEM at its fitted points, emulator vs DEM");
     sub.add_option("--confirm-runs", dem_.confirm_runs, "with --confirm: at most this many DEM runs")

@@ -287,6 +287,8 @@ int put(Connection& c, const loop::EmulatorData& d, const std::string& owner) {
 
 }  // namespace
 
+int emulator_put(Connection& c, const loop::EmulatorData& d, const std::string& owner) { return put(c, d, owner); }
+
 int emulator_build(Connection& c, const EmulatorBuildOptions& o) {
   loop::EmulatorData d;
   d.name = o.name;
@@ -326,6 +328,7 @@ int emulator_build(Connection& c, const EmulatorBuildOptions& o) {
   // Runs of the stored emulator of this name (an imported file, or an earlier build whose
   // jobs this database no longer holds) count as done when the design and physics agree.
   std::map<loop::Experiment, std::map<RunKey, loop::EmulatorRun>> carried;
+  std::vector<loop::EmulatorRun> carried_added;  // runs a loop's waves added: kept as they are
   {
     v1::GetEmulatorRequest req;
     req.set_name(d.name);
@@ -338,6 +341,11 @@ int emulator_build(Connection& c, const EmulatorBuildOptions& o) {
           old->fixed_options == d.fixed_options) {
         for (const auto& r : old->runs) {
           if (r.state == "pending") continue;
+          if (r.point == 0) {
+            if (std::find(d.experiments.begin(), d.experiments.end(), r.experiment) != d.experiments.end())
+              carried_added.push_back(r);
+            continue;
+          }
           for (const auto& want : d.design_runs(r.experiment))
             if (want.point == r.point && want.seed == r.seed && want.params == r.params)
               carried[r.experiment][{r.point, r.seed}] = r;
@@ -427,6 +435,8 @@ int emulator_build(Connection& c, const EmulatorBuildOptions& o) {
       d.runs.push_back(std::move(run));
     }
   }
+  for (const auto& r : carried_added)  // inside this design's box, or the check below says which
+    d.runs.push_back(r);
   for (const auto& r : d.runs)
     if (r.state == "succeeded") d.physics_version = r.physics_version;
   auto em = loop::Emulator::fit(d);

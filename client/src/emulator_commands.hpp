@@ -41,5 +41,7 @@ int emulator_import(Connection& c, const std::string& path, const std::string& o
 int emulator_list(Connection& c);
 // A stored emulator, read and checked (a stale one is reported on stderr).
 Result<loop::EmulatorData> fetch_emulator(Connection& c, const std::string& name);
+// Stores an emulator on the server under its name (owner or admin to replace one).
+int emulator_put(Connection& c, const loop::EmulatorData& d, const std::string& owner);
 
 }  // namespace dem::client

@@ -7,9 +7,11 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <optional>
 #include <sstream>
 
 #include "dem/jobs/params_text.hpp"
+#include "dem/jobs/sha256.hpp"
 #include "dem/jobs/run_job.hpp"
 #include "dem/loop/emulator_loop.hpp"
 #include "dem/loop/loop.hpp"
@@ -237,6 +239,15 @@ int run_emulator_loop_command(Connection& c, const v1::Dataset& d, const loop::D
   }
   o.bootstrap = dem.bootstrap;
   o.power_datasets = dem.power_datasets;
+  o.bootstrap_refine = dem.bootstrap_refine;
+  for (const auto& item : dem.discrepancy) {
+    const auto eq = item.find('=');
+    char* end = nullptr;
+    const double sd = eq == std::string::npos ? loop::kNan : std::strtod(item.c_str() + eq + 1, &end);
+    if (eq == std::string::npos || end == item.c_str() + eq + 1 || *end != '\0' || !(sd >= 0) || !std::isfinite(sd))
+      return std::cerr << "demctl: --discrepancy: '" << item << "': OBSERVABLE=SD with a finite SD >= 0\n", kExitUsage;
+    o.discrepancy_sd[item.substr(0, eq)] = sd;
+  }
   // The loop's candidate names, or the emulator's inputs.
   const std::map<std::string, std::string> alias = {{"rolling_resistance", "rolling_friction"},
                                                     {"wall_adhesion", "wall_adhesion_force"},
@@ -252,11 +263,54 @@ int run_emulator_loop_command(Connection& c, const v1::Dataset& d, const loop::D
             << " measurements) on emulator " << dem.emulator << " (" << data->preset << " preset, "
             << data->runs.size() << " DEM runs; no new runs), bootstrap " << o.bootstrap << ", power datasets "
             << o.power_datasets << "\n";
-  auto rep = loop::run_emulator_loop(ds, *em, o);
+  // Waves: the DEM at the decision's points, added to the emulator, the decision again.
+  std::optional<loop::WavesReport> waves;
+  if (dem.waves > 0) {
+    {  // new runs must be of the emulator's physics: the server says whether it still is
+      v1::GetEmulatorRequest req;
+      req.set_name(dem.emulator);
+      v1::Emulator stored;
+      auto ctx = c.context(true);
+      if (!c.stub.GetEmulator(ctx.get(), req, &stored).ok() || stored.stale())
+        return std::cerr << "demctl: --waves: emulator " << dem.emulator << " is of physics " << data->physics_version
+                         << ", not the server's: new runs would not belong to it (rebuild it)\n",
+               kExitUsage;
+    }
+    DemLoopFlags on_dem = dem;
+    on_dem.preset = data->preset;
+    on_dem.sets.clear();
+    auto sim = make_simulator(c, on_dem, "loop " + ds.name + " / waves on " + dem.emulator);
+    loop::WaveOptions w;
+    w.max_waves = dem.waves;
+    w.runs_per_wave = dem.wave_runs;
+    w.run_budget = dem.run_budget;
+    w.label = "loop " + ds.name;
+    auto wr = loop::run_emulator_waves(ds, *data, *sim, o, w);
+    if (!wr.ok()) return std::cerr << "demctl: waves: " << wr.error().to_string() << "\n", kExitJobFailed;
+    waves = std::move(*wr);
+    if (waves->added_runs > 0) {
+      waves->grown.command = data->command;
+      if (emulator_put(c, waves->grown, dem.owner) != kExitOk)
+        std::cerr << "demctl: the grown emulator was not stored (above); its runs stay in the database as jobs\n";
+      *data = waves->grown;
+      em = loop::Emulator::fit(*data);
+      if (!em.ok()) return std::cerr << "demctl: the grown emulator: " << em.error().to_string() << "\n", kExitJobFailed;
+    }
+  }
+  auto rep = waves ? Result<loop::EmulatorLoopReport>(waves->report) : loop::run_emulator_loop(ds, *em, o);
   if (!rep.ok()) return std::cerr << "demctl: loop failed: " << rep.error().to_string() << "\n", kExitJobFailed;
+  // What the decision rests on, so a report can be traced to the very emulator and code.
+  const std::string emulator_sha256 = jobs::sha256_hex(loop::to_json(*data).dump());
+  rep->provenance = "emulator " + data->name + " sha256 " + emulator_sha256 + " (physics " + data->physics_version +
+                    ", " + std::to_string(data->runs.size()) + " runs), code " + DEM_CODE_VERSION;
   if (!run.quiet) std::cout << rep->text();
   nlohmann::json j = rep->to_json();
-  std::string text = rep->text();  // the terminal's report, the confirmation's part included
+  std::string text = rep->text();  // the terminal's report, the waves' and the confirmation's parts included
+  if (waves) {
+    if (!run.quiet) std::cout << waves->text();
+    text += waves->text();
+    j["waves"] = waves->to_json();
+  }
   if (dem.confirm) {
     DemLoopFlags on_dem = dem;
     on_dem.preset = data->preset;  // the DEM the emulator stands in for
@@ -275,6 +329,7 @@ int run_emulator_loop_command(Connection& c, const v1::Dataset& d, const loop::D
   j["dataset_id"] = d.id();
   j["dataset_sha256"] = d.sha256();
   j["emulator_physics_version"] = data->physics_version;
+  j["emulator_sha256"] = emulator_sha256;
   if (!run.json.empty() && !(std::ofstream(run.json) << j.dump(2) << "\n"))
     return std::cerr << "demctl: cannot write " << run.json << "\n", kExitJobFailed;
   if (!run.text.empty() && !(std::ofstream(run.text) << text))

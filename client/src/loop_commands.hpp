@@ -49,6 +49,11 @@ struct DemLoopFlags {
   int power_datasets = 200;  // with emulator: datasets per power / false-positive estimate
   bool confirm = false;      // with emulator: run the chosen model on the DEM at its fitted points
   int confirm_runs = 30;     // at most this many DEM runs for it
+  int bootstrap_refine = 999;             // with emulator: the null grows to this where p is near the level
+  std::vector<std::string> discrepancy;   // with emulator: OBSERVABLE=SD, the stated model discrepancy
+  int waves = 0;         // with emulator: waves of DEM runs at the decision's points, added to it
+  int wave_runs = 30;    // DEM runs a wave at most
+  int run_budget = 60;   // DEM runs of all waves at most
 };
 
 // `demctl loop DATASET`: fetches the dataset, runs the loop with the DEM through demd.

@@ -3,12 +3,15 @@
 #include <Eigen/Dense>
 
 #include <algorithm>
+#include <random>
 #include <cmath>
 #include <set>
 #include <tuple>
 
 namespace dem::loop {
 namespace {
+
+constexpr int kAddedPointBase = 1 << 24;  // the fit's index of the first added point (past any design's)
 
 // digamma by recurrence and the asymptotic series (Abramowitz & Stegun 6.3.18).
 double digamma(double x) {
@@ -102,6 +105,12 @@ ObservableEmulator::Prediction ObservableEmulator::predict(const ParamMap& param
   return p;
 }
 
+Eigen::MatrixXd ObservableEmulator::latent_covariance(const std::vector<ParamMap>& at) const {
+  Eigen::MatrixXd xs(static_cast<int>(at.size()), static_cast<int>(inputs.size()));
+  for (size_t i = 0; i < at.size(); ++i) xs.row(static_cast<int>(i)) = unit(at[i]).transpose();
+  return gp.covariance(xs);
+}
+
 const ObservableEmulator* Emulator::find(Experiment e, const std::string& observable) const {
   for (const auto& o : obs_)
     if (o.experiment == e && o.observable == observable) return &o;
@@ -118,11 +127,19 @@ Result<Emulator> Emulator::fit(const EmulatorData& data) {
     // Per point and observable: the succeeded replicates.
     std::map<std::string, std::map<int, std::vector<double>>> values;
     std::map<int, ParamMap> where;  // point -> its inputs (base-line points are negative)
+    // Added runs are grouped by their inputs (the same inputs: replicates of one point),
+    // numbered past every design index.
+    std::map<ParamMap, int> added_point;
     for (const auto& r : data.runs) {
       if (r.experiment != e || r.state != "succeeded") continue;
-      where[r.point] = r.params;
+      int point = r.point;
+      if (point == 0) {
+        auto [it, fresh] = added_point.try_emplace(r.params, kAddedPointBase + static_cast<int>(added_point.size()));
+        point = it->second;
+      }
+      where[point] = r.params;
       for (const auto& [name, v] : r.observables)
-        if (std::isfinite(v)) values[name][r.point].push_back(v);
+        if (std::isfinite(v)) values[name][point].push_back(v);
     }
     for (const auto& [name, by_point] : values) {
       ObservableEmulator oe;
@@ -248,10 +265,18 @@ EmulatorSimulator::EmulatorSimulator(Emulator emulator) : em_(std::move(emulator
 
 std::string EmulatorSimulator::name() const { return "emulator " + em_.data().name; }
 
+namespace {
+// FNV-1a: a stable 64-bit hash, so a point's draws do not depend on the standard library.
+std::uint64_t stable_hash(const std::string& s, std::uint64_t h = 1469598103934665603ULL) {
+  for (unsigned char ch : s) h = (h ^ ch) * 1099511628211ULL;
+  return h;
+}
+}  // namespace
+
 Result<std::vector<SimOutcome>> EmulatorSimulator::evaluate(const SimRequest& request) {
   const auto& data = em_.data();
   const double reps = std::max<double>(1.0, static_cast<double>(request.seeds.size()));
-  std::vector<SimOutcome> out;
+  std::vector<ParamMap> ats;
   for (const auto& point : request.points) {
     const auto inputs = data.inputs_of(point.experiment);
     ParamMap at;
@@ -279,25 +304,58 @@ Result<std::vector<SimOutcome>> EmulatorSimulator::evaluate(const SimRequest& re
       if (!implied && (f == data.fixed_options.end() || f->second != v))
         return invalid_argument("point." + k, "emulator " + data.name + " was built without " + k + " = " + v);
     }
-    SimOutcome o;
-    for (const auto& oe : em_.observables()) {
-      if (oe.experiment != point.experiment) continue;
-      const auto p = oe.predict(at);
+    ats.push_back(std::move(at));
+  }
+  std::string seeds_text = request.stage;
+  for (auto sd : request.seeds) {
+    seeds_text += ',';
+    seeds_text += std::to_string(sd);
+  }
+  std::vector<SimOutcome> out(request.points.size());
+  for (const auto& oe : em_.observables()) {
+    std::vector<size_t> idx;
+    std::vector<ParamMap> at;
+    for (size_t i = 0; i < request.points.size(); ++i)
+      if (request.points[i].experiment == oe.experiment) idx.push_back(i), at.push_back(ats[i]);
+    if (idx.empty()) continue;
+    // One plausible DEM: a draw of the latent function jointly over the request's points
+    // (the emulator's error at nearby points is one error), then each run's noise, keyed
+    // by point and seed as a DEM run is (the same spec and seed: the same number).
+    const Eigen::MatrixXd c = oe.latent_covariance(at);
+    const Eigen::LDLT<Eigen::MatrixXd> ldlt(c);
+    std::mt19937_64 rng(stable_hash(seeds_text + "|" + oe.observable));
+    std::normal_distribution<double> z;
+    Eigen::VectorXd e(static_cast<int>(idx.size()));
+    for (int k = 0; k < e.size(); ++k) e(k) = z(rng);
+    const Eigen::VectorXd d = ldlt.vectorD().cwiseMax(0.0).cwiseSqrt().cwiseProduct(e);
+    const Eigen::VectorXd latent = ldlt.transpositionsP().transpose() * (ldlt.matrixL() * d);
+    for (size_t k = 0; k < idx.size(); ++k) {
+      const auto& point = request.points[idx[k]];
+      const auto p = oe.predict(at[k]);
       if (p.extrapolated) {
         std::string where;
-        for (const auto& [k, v] : at) where += (where.empty() ? "" : ", ") + k + " = " + std::to_string(v);
+        for (const auto& [key, v] : at[k]) where += (where.empty() ? "" : ", ") + key + " = " + std::to_string(v);
         warnings_.insert(std::string(experiment_name(point.experiment)) + " at " + where +
                          " lies outside the emulator's design: extrapolated");
       }
+      // The point as the emulator sees it (unset inputs at their base value), as a spec hash
+      // sees the resolved spec.
+      std::string key(experiment_name(point.experiment));
+      for (const auto& [name, v] : at[k]) key += "|" + name + "=" + std::to_string(v);
+      double noise = 0;
+      for (auto sd : request.seeds) {
+        std::mt19937_64 run_rng(stable_hash(key + "|" + oe.observable + "|" + std::to_string(sd)));
+        std::normal_distribution<double> run_z;  // its own: a shared one caches the pair's second draw
+        noise += std::sqrt(p.sim_var) * run_z(run_rng);
+      }
       ObservableEstimate est;
-      est.mean = p.mean;
-      est.std_error = std::sqrt(p.latent_var + p.sim_var / reps);
+      est.mean = p.mean + latent(static_cast<int>(k)) + noise / reps;
+      est.std_error = std::sqrt(p.sim_var / reps);  // the mean's own noise, as a DEM mean's
       est.replicates = static_cast<int>(reps);
-      o[oe.observable] = est;
+      out[idx[k]][oe.observable] = est;
     }
-    ++evaluations_;
-    out.push_back(std::move(o));
   }
+  evaluations_ += static_cast<int>(request.points.size());
   return out;
 }
 

@@ -10,7 +10,8 @@ namespace dem::loop {
 namespace {
 
 constexpr std::uint32_t kPrimes[] = {2, 3, 5, 7, 11, 13, 17, 19, 23, 29};
-constexpr const char* kFormat = "dem-emulator/1";
+constexpr const char* kFormat = "dem-emulator/2";    // written when a file holds added runs
+constexpr const char* kFormatV1 = "dem-emulator/1";  // the design's runs only; still read
 
 const std::vector<Experiment> kExperiments = {Experiment::kRepose, Experiment::kShortFeeder, Experiment::kLongFeeder};
 
@@ -184,9 +185,11 @@ nlohmann::json to_json(const EmulatorData& d) {
                 {"code_version", r.code_version},
                 {"wall_s", r.wall_s}};
     if (!r.error.empty()) run["error"] = r.error;
+    if (!r.added.empty()) run["added"] = r.added;
     runs.push_back(run);
   }
-  return {{"format", kFormat},
+  const bool added = std::any_of(d.runs.begin(), d.runs.end(), [](const EmulatorRun& r) { return r.point == 0; });
+  return {{"format", added ? kFormat : kFormatV1},
           {"name", d.name},
           {"preset", d.preset},
           {"physics_version", d.physics_version},
@@ -208,8 +211,10 @@ nlohmann::json to_json(const EmulatorData& d) {
 
 Result<EmulatorData> emulator_from_json(const nlohmann::json& j) {
   try {
-    if (!j.is_object() || j.value("format", "") != kFormat)
-      return invalid_argument("format", std::string("not an emulator file (expected \"format\": \"") + kFormat + "\")");
+    const std::string format = j.is_object() ? j.value("format", "") : "";
+    if (format != kFormat && format != kFormatV1)
+      return invalid_argument("format", std::string("not an emulator file (expected \"format\": \"") + kFormat +
+                                            "\" or \"" + kFormatV1 + "\")");
     EmulatorData d;
     d.name = j.at("name").get<std::string>();
     d.preset = j.at("preset").get<std::string>();
@@ -274,6 +279,8 @@ Result<EmulatorData> emulator_from_json(const nlohmann::json& j) {
       run.physics_version = r.value("physics_version", "");
       run.code_version = r.value("code_version", "");
       run.wall_s = r.value("wall_s", 0.0);
+      run.added = r.value("added", "");
+      if (format == kFormatV1 && run.point == 0) return invalid_argument("runs.point", "0 (an added run) needs format 2");
       d.runs.push_back(std::move(run));
     }
     return d;
@@ -288,23 +295,36 @@ Status check_emulator(const EmulatorData& d) {
   if (d.base_line < 0 || d.base_line > kMaxPoints) return invalid_argument("design.base_line", "must be 0..4096");
   std::set<std::string> versions;
   std::set<std::tuple<int, int, std::uint64_t>> seen;
+  std::set<std::tuple<int, ParamMap, std::uint64_t>> seen_added;
   for (size_t i = 0; i < d.runs.size(); ++i) {
     const auto& r = d.runs[i];
     const std::string field = "runs[" + std::to_string(i) + "]";
     if (std::find(d.experiments.begin(), d.experiments.end(), r.experiment) == d.experiments.end())
       return invalid_argument(field + ".experiment", "not one of the emulator's experiments");
-    if (r.point == 0 || r.point > d.points || r.point < -d.base_line)
-      return invalid_argument(field + ".point", "must be 1.." + std::to_string(d.points) +
-                                                    (d.base_line > 0 ? " or -1..-" + std::to_string(d.base_line) +
-                                                                           " (the base line)"
-                                                                     : ""));
-    if (std::find(d.seeds.begin(), d.seeds.end(), r.seed) == d.seeds.end())
-      return invalid_argument(field + ".seed", "not one of the design's seeds");
-    if (const auto at = d.seeds_of(r.experiment, r.point); std::find(at.begin(), at.end(), r.seed) == at.end())
-      return invalid_argument(field + ".seed", "point " + std::to_string(r.point) + " runs at the first seed only " +
-                                                   "(design.replicated_points)");
-    if (!seen.insert({static_cast<int>(r.experiment), r.point, r.seed}).second)
-      return invalid_argument(field, "the same experiment, point and seed twice");
+    if (r.point == 0) {
+      // An added run (a wave's, a confirmation's): anywhere in the box, at any seed, saying where it came from.
+      if (r.added.empty() || r.added.size() > 200)
+        return invalid_argument(field + ".added", "an added run (point 0) says what added it, 1..200 characters");
+      if (r.params.size() != d.inputs_of(r.experiment).size())
+        return invalid_argument(field + ".params", "exactly the experiment's inputs");
+      if (!seen_added.insert({static_cast<int>(r.experiment), r.params, r.seed}).second)
+        return invalid_argument(field, "the same experiment, inputs and seed twice");
+    } else {
+      if (r.point > d.points || r.point < -d.base_line)
+        return invalid_argument(field + ".point", "must be 1.." + std::to_string(d.points) +
+                                                      (d.base_line > 0 ? " or -1..-" + std::to_string(d.base_line) +
+                                                                             " (the base line)"
+                                                                       : "") +
+                                                      ", or 0 for an added run");
+      if (!r.added.empty()) return invalid_argument(field + ".added", "only an added run (point 0) has one");
+      if (std::find(d.seeds.begin(), d.seeds.end(), r.seed) == d.seeds.end())
+        return invalid_argument(field + ".seed", "not one of the design's seeds");
+      if (const auto at = d.seeds_of(r.experiment, r.point); std::find(at.begin(), at.end(), r.seed) == at.end())
+        return invalid_argument(field + ".seed", "point " + std::to_string(r.point) + " runs at the first seed only " +
+                                                     "(design.replicated_points)");
+      if (!seen.insert({static_cast<int>(r.experiment), r.point, r.seed}).second)
+        return invalid_argument(field, "the same experiment, point and seed twice");
+    }
     if (r.state != "succeeded" && r.state != "failed" && r.state != "pending")
       return invalid_argument(field + ".state", "succeeded, failed or pending");
     for (const auto& in : d.inputs_of(r.experiment)) {

@@ -1,8 +1,11 @@
 #include "dem/loop/emulator_loop.hpp"
 
+#include <Eigen/Dense>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <random>
 #include <set>
@@ -14,11 +17,12 @@
 namespace dem::loop {
 namespace {
 
+constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kProfile95 = 3.84;  // chi-square(1) 95 % point: the profile interval
 constexpr int kCoarse = 9;           // grid points before the golden-section refinement
 constexpr int kGolden = 14;
 constexpr int kLawRounds = 3;        // coordinate-descent rounds of a moisture law's two ends
-constexpr int kLawGrid = 33;
+constexpr int kLawGrid = 17;  // values of a law's profile per level (Catmull-Rom between them)
 constexpr double kLog2Pi = 1.8378770664093453;  // log(2 pi), of a Gaussian density
 // The chi-square p below which residuals are too large for the stated uncertainties: the base
 // model is then not sufficient, and a term whose fit leaves them so is not named.
@@ -27,12 +31,6 @@ constexpr double kResidualLevel = 0.01;
 // Whether a chi-square on dof degrees of freedom is consistent with the uncertainties (with no
 // degree of freedom left there is nothing to test).
 bool residual_consistent(double chi2, int dof) { return dof <= 0 || chi_square_sf(chi2, dof) >= kResidualLevel; }
-
-double chi_square_of(const std::vector<double>& y, const std::vector<double>& mu, const std::vector<double>& sd) {
-  double chi2 = 0;
-  for (size_t i = 0; i < y.size(); ++i) chi2 += (y[i] - mu[i]) * (y[i] - mu[i]) / (sd[i] * sd[i]);
-  return chi2;
-}
 
 // A term's size for the power calculation: what a lab would call a clear effect.
 double power_size(const EmulatorInput& in) {
@@ -51,7 +49,7 @@ ParamMap model_inputs(const EmulatorData& data, const std::vector<EmulatorInput>
   ParamMap at;
   const double f = std::pow(10.0, log_f);
   for (const auto& in : inputs) {
-    if (in.param == "adhesion_force") at[in.param] = f;
+    if (in.param == "adhesion_force") at[in.param] = std::clamp(f, in.lo, in.hi);  // 10^log10(hi) may round past hi
     else if (in.param == "rps") at[in.param] = rps;
     else if (in.param == "wall_adhesion_force") {
       const double ratio = term == in.param ? phi : 0.0;
@@ -71,6 +69,13 @@ struct Row {
   Family family = Family::kRepose;
   const ObservableEmulator* oe = nullptr;  // null for a measured adhesion row
   double rps = 0.8, y = 0, u = 0;           // an adhesion row: log10 of the force, and its sd
+  double d2 = 0;                            // the stated model discrepancy's variance
+};
+
+// A model's joint score on all rows: the Gaussian negative log likelihood under the rows'
+// joint covariance (the constant left out) and the residual's chi-square r' S^-1 r.
+struct Joint {
+  double nll = kNan, chi2 = kNan;
 };
 
 // How a measured grain adhesion reads in the emulator's adhesion input F: the model's force
@@ -173,7 +178,7 @@ class Problem {
     for (size_t i : by_level_[static_cast<size_t>(level)]) {
       if (mask && !(*mask)[i]) continue;
       const auto p = predict(rows_[i], log_f, t, phi);
-      const double var = rows_[i].u * rows_[i].u + p.latent_var;
+      const double var = rows_[i].u * rows_[i].u + rows_[i].d2 + p.latent_var;
       const double d = y[i] - p.mean;
       s += 0.5 * (d * d / var + std::log(var));
     }
@@ -280,9 +285,52 @@ class Problem {
     std::vector<double> s(rows_.size());
     for (size_t i = 0; i < rows_.size(); ++i) {
       const auto p = predict(rows_[i], f.log_f[static_cast<size_t>(rows_[i].level)], t, phi_at(rows_[i].level, t, f));
-      s[i] = std::sqrt(rows_[i].u * rows_[i].u + p.latent_var);
+      s[i] = std::sqrt(rows_[i].u * rows_[i].u + rows_[i].d2 + p.latent_var);
     }
     return s;
+  }
+
+  // The rows' joint covariance under a model at its fit: each row's u^2 and the stated
+  // discrepancy on the diagonal, and between the rows one Gaussian process predicts (one
+  // experiment and observable) the emulator's latent covariance: nearby points share one
+  // error, which a diagonal would count as independent evidence.
+  Eigen::MatrixXd covariance(const Term& t, const Fit& f) const {
+    const int n = static_cast<int>(rows_.size());
+    Eigen::MatrixXd s = Eigen::MatrixXd::Zero(n, n);
+    std::map<const ObservableEmulator*, std::vector<int>> by_emulator;
+    for (int i = 0; i < n; ++i) {
+      const Row& r = rows_[static_cast<size_t>(i)];
+      s(i, i) = r.u * r.u + r.d2;
+      if (r.oe && std::isfinite(f.log_f[static_cast<size_t>(r.level)])) by_emulator[r.oe].push_back(i);
+    }
+    for (const auto& [oe, idx] : by_emulator) {
+      std::vector<ParamMap> at;
+      for (int i : idx) {
+        const Row& r = rows_[static_cast<size_t>(i)];
+        at.push_back(model_inputs(data_, oe->inputs, f.log_f[static_cast<size_t>(r.level)], t.param,
+                                  phi_at(r.level, t, f), r.rps));
+      }
+      const Eigen::MatrixXd c = oe->latent_covariance(at);
+      for (size_t a = 0; a < idx.size(); ++a)
+        for (size_t b = 0; b < idx.size(); ++b) s(idx[a], idx[b]) += c(static_cast<int>(a), static_cast<int>(b));
+    }
+    return s;
+  }
+
+  // The model's score on every row under their joint covariance, and the covariance's
+  // Cholesky factor (what a dataset drawn from this model is made with).
+  Joint joint(const Term& t, const Fit& f, const std::vector<double>& y, Eigen::MatrixXd* factor = nullptr) const {
+    const auto mu = means(t, f);
+    Eigen::LLT<Eigen::MatrixXd> llt(covariance(t, f));
+    Joint j;
+    if (llt.info() != Eigen::Success) return j;
+    Eigen::VectorXd r(static_cast<int>(rows_.size()));
+    for (size_t i = 0; i < rows_.size(); ++i) r(static_cast<int>(i)) = y[i] - mu[i];
+    llt.matrixL().solveInPlace(r);
+    j.chi2 = r.squaredNorm();
+    j.nll = 0.5 * (j.chi2 + 2 * llt.matrixL().toDenseMatrix().diagonal().array().log().sum());
+    if (factor) *factor = llt.matrixL();
+    return j;
   }
 
  private:
@@ -308,6 +356,8 @@ std::string fmt(double v, int digits = 4) {
 Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& em, const EmulatorLoopOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   if (o.bootstrap < 19 || o.bootstrap > 100000) return invalid_argument("bootstrap", "must be 19..100000");
+  if (o.bootstrap_refine < 0 || o.bootstrap_refine > 100000)
+    return invalid_argument("bootstrap_refine", "must be 0..100000");
   if (o.power_datasets < 0 || o.power_datasets > 100000) return invalid_argument("power_datasets", "must be 0..100000");
   if (!(o.significance > 0 && o.significance < 0.5)) return invalid_argument("significance", "must lie in (0, 0.5)");
   const auto& data = em.data();
@@ -348,6 +398,7 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
       r.oe = oe;
       r.rps = std::isfinite(m.rps) ? m.rps : 0.8;
       r.y = y, r.u = u;
+      if (auto d = o.discrepancy_sd.find(m.observable); d != o.discrepancy_sd.end()) r.d2 = d->second * d->second;
       rows.push_back(r);
       RowPrediction rp;
       rp.row = m.row;
@@ -465,9 +516,19 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
   if (!terms.empty())
     rep.preflight.push_back(
       law_testable
-          ? "an added term's own moisture law (linear in moisture, two values) is tested against its constant"
-          : "an added term's own moisture law is not testable here: it needs 3 or more levels and more rows than "
+          ? (o.moisture_laws ? "each candidate's own moisture law (linear in moisture, two values) is a candidate too, "
+                               "in the same family"
+                             : "moisture laws are not tried (switched off)")
+          : "a term's own moisture law is not testable here: it needs 3 or more levels and more rows than "
             "the adhesions + 2");
+  if (!o.discrepancy_sd.empty()) {
+    std::string d;
+    for (const auto& [k, v] : o.discrepancy_sd) d += (d.empty() ? "" : ", ") + k + " " + fmt(v, 3);
+    rep.preflight.push_back("stated model discrepancy (sd, added to every row's variance): " + d);
+  }
+  for (const auto& [k, v] : o.discrepancy_sd)
+    if (!(v >= 0 && std::isfinite(v)) || !find_observable(k))
+      return invalid_argument("discrepancy_sd", "'" + k + "': a known observable and a finite sd >= 0");
   rep.preflight.push_back("smallest attainable p of the bootstrap test: 1/(B+1) = " + fmt(1.0 / (o.bootstrap + 1)) +
                           (1.0 / (o.bootstrap + 1) >= o.significance ? " >= the significance level: raise --bootstrap"
                                                                       : " (below the level " + fmt(o.significance) + ")"));
@@ -495,7 +556,16 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
           out.clamped_levels.push_back(levels[l]);
       }
     }
-    out.nll = f.nll;
+    // A level whose adhesion sits at the emulator's bound: the data there ask for more (or
+    // less) than the emulator covers, whatever the verdict.
+    for (size_t l = 0; l < levels.size(); ++l) {
+      const double a = f.log_f[l];
+      if (std::isfinite(a) && (a >= std::log10(adhesion->hi) - 1e-3 || a <= std::log10(adhesion->lo) + 1e-3))
+        out.pinned_levels.push_back(levels[l]);
+    }
+    const Joint j = prob.joint(t, f, y);
+    out.nll = j.nll;
+    out.chi2 = j.chi2;
     out.n = n;
     out.k = used_levels + (t.param.empty() ? 0 : t.law ? 2 : 1);
     const auto mu = prob.means(t, f), sd = prob.sds(t, f);
@@ -503,8 +573,11 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     for (size_t i = 0; i < rows.size(); ++i) {
       RowPrediction rp = row_info[i];
       rp.predicted = rows[i].family == Family::kAdhesion ? std::pow(10.0, mu[i]) : mu[i];
-      rp.predicted_sd = std::sqrt(std::max(0.0, sd[i] * sd[i] - rows[i].u * rows[i].u));
+      rp.predicted_sd = std::sqrt(std::max(0.0, sd[i] * sd[i] - rows[i].u * rows[i].u - rows[i].d2));
       rp.z = (y[i] - mu[i]) / sd[i];
+      rp.extrapolated = prob.predict(rows[i], f.log_f[static_cast<size_t>(rows[i].level)], t,
+                                     prob.phi_at(rows[i].level, t, f)).extrapolated;
+      if (rp.extrapolated) out.extrapolated_rows.push_back(rp.row);
       z2 += rp.z * rp.z;
       out.rows.push_back(rp);
     }
@@ -512,24 +585,114 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     return out;
   };
 
+  // Every model fitted to one dataset (the data, or one drawn from a model): the base, each
+  // candidate's constant and, where testable, its own moisture law, each scored on the
+  // rows' joint covariance. A candidate's statistic is the larger of its two LRs against
+  // the base, so a law is a candidate in its own right, inside the same max-T family.
   const Term base_term;
-  const Fit base = prob.fit(base_term, y);
+  auto law_of = [](Term t) {
+    t.law = true;
+    return t;
+  };
+  auto has_law = [&](size_t c) { return o.moisture_laws && law_testable && terms[c].param != kAdhesionExponentTerm; };
+  struct Evaluation {
+    Fit base;
+    Joint jb;
+    std::vector<Fit> constant, law;
+    std::vector<Joint> jc, jl;
+    std::vector<double> lr, lr_law, stat;  // lr_law: NaN where no law is tested
+    int best = -1;
+    double max_stat = 0;
+  };
+  auto evaluate = [&](const std::vector<double>& yy) {
+    Evaluation ev;
+    ev.base = prob.fit(base_term, yy);
+    ev.jb = prob.joint(base_term, ev.base, yy);
+    const size_t m = terms.size();
+    ev.constant.resize(m), ev.law.resize(m), ev.jc.resize(m), ev.jl.resize(m);
+    ev.lr.assign(m, 0.0), ev.lr_law.assign(m, kNan), ev.stat.assign(m, 0.0);
+    for (size_t c = 0; c < m; ++c) {
+      ev.constant[c] = prob.fit(terms[c], yy);
+      ev.jc[c] = prob.joint(terms[c], ev.constant[c], yy);
+      ev.lr[c] = std::max(0.0, 2 * (ev.jb.nll - ev.jc[c].nll));
+      if (!std::isfinite(ev.lr[c])) ev.lr[c] = 0;
+      ev.stat[c] = ev.lr[c];
+      if (has_law(c)) {
+        const Term lt = law_of(terms[c]);
+        ev.law[c] = prob.fit(lt, yy);
+        ev.jl[c] = prob.joint(lt, ev.law[c], yy);
+        const double l = 2 * (ev.jb.nll - ev.jl[c].nll);
+        ev.lr_law[c] = std::isfinite(l) ? std::max(ev.lr[c], l) : ev.lr[c];
+        ev.stat[c] = ev.lr_law[c];
+      }
+      if (ev.best < 0 || ev.stat[c] > ev.max_stat) ev.best = static_cast<int>(c), ev.max_stat = ev.stat[c];
+    }
+    return ev;
+  };
+  auto p_of = [](double stat, const std::vector<double>& null) {
+    const auto above = std::count_if(null.begin(), null.end(), [&](double v) { return v >= stat; });
+    return (1.0 + static_cast<double>(above)) / (static_cast<double>(null.size()) + 1.0);
+  };
+  auto quantile = [&](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v.empty() ? kNan
+                     : v[std::min(v.size() - 1, static_cast<size_t>(std::ceil((1 - o.significance) * v.size())))];
+  };
+
+  // The decision rule, one for the data and for every simulated dataset: the candidate of the
+  // largest statistic is added when its bootstrap p over the candidates is below the level,
+  // its off value lies outside its profile interval, and its fit leaves a residual consistent
+  // with the uncertainties (chi-square on the joint covariance); its form is its own moisture
+  // law when the law's gain over the constant exceeds that term's bootstrap critical value.
+  // Significant and off excluded but the residual still too large: a partial candidate.
+  struct Decision {
+    int term = -1;
+    bool law = false, significant = false, off_excluded = false, consistent = false;
+    double p = kNan, chi2 = kNan;
+    int dof = 0;
+    bool added() const { return significant && off_excluded && consistent; }
+    bool partial() const { return significant && off_excluded && !consistent; }
+  };
+  constexpr double kProfile95Two = 5.99;  // chi-square(2) 95 % point: a law's two values
+  auto decide = [&](const Evaluation& ev, const std::vector<double>& yy, const std::vector<double>& null,
+                    const std::vector<double>& law_critical) {
+    Decision d;
+    if (ev.best < 0) return d;
+    const size_t c = static_cast<size_t>(ev.best);
+    d.term = ev.best;
+    d.p = p_of(ev.max_stat, null);
+    d.significant = d.p < o.significance;
+    d.law = std::isfinite(ev.lr_law[c]) && std::isfinite(law_critical[c]) && ev.lr_law[c] - ev.lr[c] > law_critical[c];
+    const Joint& j = d.law ? ev.jl[c] : ev.jc[c];
+    // The term at its off value everywhere (for the candidates here, the base model itself).
+    const Term& t = terms[c];
+    const double j_off = prob.joint(t, prob.fit_at(t, t.off, yy), yy).nll;
+    d.off_excluded = 2 * (j_off - j.nll) > (d.law ? kProfile95Two : kProfile95);
+    d.dof = n - used_levels - (d.law ? 2 : 1);
+    d.chi2 = j.chi2;
+    d.consistent = std::isfinite(j.chi2) && residual_consistent(j.chi2, d.dof);
+    return d;
+  };
+
+  const Evaluation ev = evaluate(y);
+  const Fit& base = ev.base;
   rep.base = describe(base_term, base, "base");
-  std::vector<Fit> fits;
   for (size_t c = 0; c < terms.size(); ++c) {
-    fits.push_back(prob.fit(terms[c], y));
+    const Fit& fit_c = ev.constant[c];
+    const double j_c = ev.jc[c].nll;
     TermScore s;
     s.term = terms[c].param;
     s.off = terms[c].off;
-    s.value = fits[c].phi;
-    s.lr = std::max(0.0, 2 * (base.nll - fits[c].nll));
+    s.value = fit_c.phi;
+    s.lr = ev.lr[c];
     // Profile interval: the profile on a grid and at the optimum (0 there), walked out
     // from the optimum to the first point above 3.84 on each side, interpolated linearly.
     constexpr int kProfile = 25;
     std::vector<std::pair<double, double>> prof = {{s.value, 0.0}};
     for (int k = 0; k < kProfile; ++k) {
       const double x = terms[c].lo + (terms[c].hi - terms[c].lo) * k / (kProfile - 1);
-      if (x != s.value) prof.push_back({x, std::max(0.0, 2 * (prob.fit_at(terms[c], x, y).nll - fits[c].nll))});
+      if (x != s.value)
+        prof.push_back({x, std::max(0.0, 2 * (prob.joint(terms[c], prob.fit_at(terms[c], x, y), y).nll - j_c))});
     }
     std::sort(prof.begin(), prof.end());
     const size_t at = static_cast<size_t>(
@@ -553,161 +716,152 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     const double span = terms[c].hi - terms[c].lo;
     if (s.value <= terms[c].lo + 1e-3 * span || s.value >= terms[c].hi - 1e-3 * span)
       s.note = "it sits at the bound of the emulator's range: the data ask for more than it covers";
-    s.off_excluded = 2 * (prob.fit_at(terms[c], terms[c].off, y).nll - fits[c].nll) > kProfile95;
+    s.off_excluded = 2 * (prob.joint(terms[c], prob.fit_at(terms[c], terms[c].off, y), y).nll - j_c) > kProfile95;
     s.power_size = term_inputs[c] ? power_size(*term_inputs[c]) : std::min(terms[c].hi, terms[c].off + 0.5);
+    s.law_tested = has_law(c);
+    if (s.law_tested) {
+      s.law_lr = ev.lr_law[c] - ev.lr[c];
+      const Fit& lf = ev.law[c];
+      s.law_lo_value = lf.phi;
+      s.law_hi_value = lf.phi_hi;
+    }
     rep.terms.push_back(s);
   }
 
-  // The null distribution: datasets from the fitted base model, every model refitted.
-  const auto mu0 = prob.means(base_term, base), sd0 = prob.sds(base_term, base);
-  Term final_term;                // the chosen model's term ("" = base), its law's upper end
-  double final_phi_hi = kNan;
-  auto max_lr_of = [&](const std::vector<double>& yy, int* argmax, std::vector<double>* each) {
-    const double nll0 = prob.fit(base_term, yy).nll;
-    double best = -1;
-    for (size_t c = 0; c < terms.size(); ++c) {
-      const double lr = std::max(0.0, 2 * (nll0 - prob.fit(terms[c], yy).nll));
-      if (each) (*each)[c] = lr;
-      if (lr > best) {
-        best = lr;
-        if (argmax) *argmax = static_cast<int>(c);
-      }
-    }
-    return std::max(best, 0.0);
-  };
-  auto draw = [&](const std::vector<double>& mu, const std::vector<double>& sd, std::uint64_t stream) {
+  // A dataset drawn from a model: its means plus the joint covariance's factor times N(0, 1).
+  auto draw = [&](const std::vector<double>& mu, const Eigen::MatrixXd& factor, std::uint64_t stream) {
     std::mt19937_64 rng(stream);
     std::normal_distribution<double> z;
+    Eigen::VectorXd e(static_cast<int>(mu.size()));
+    for (int i = 0; i < e.size(); ++i) e(i) = z(rng);
+    const Eigen::VectorXd d = factor * e;
     std::vector<double> yy(mu.size());
-    for (size_t i = 0; i < mu.size(); ++i) yy[i] = mu[i] + sd[i] * z(rng);
+    for (size_t i = 0; i < mu.size(); ++i) yy[i] = mu[i] + d(static_cast<int>(i));
     return yy;
   };
+  auto factor_of = [&](const Term& t, const Fit& f) {
+    Eigen::MatrixXd l;
+    if (!std::isfinite(prob.joint(t, f, y, &l).nll)) {  // never expected: u^2 > 0 keeps it positive definite
+      l = Eigen::MatrixXd::Zero(n, n);
+      const auto sd = prob.sds(t, f);
+      for (int i = 0; i < n; ++i) l(i, i) = sd[static_cast<size_t>(i)];
+    }
+    return l;
+  };
+
+  Term final_term;  // the chosen model's term ("" = base)
   if (!terms.empty()) {
-    std::vector<double> null_max(static_cast<size_t>(o.bootstrap));
-    std::vector<std::vector<double>> null_each(static_cast<size_t>(o.bootstrap), std::vector<double>(terms.size()));
+    // The null: datasets from the fitted base model, every model refitted to each. It
+    // grows where p falls near the level, so that the Monte Carlo error cannot flip it.
+    const auto mu0 = prob.means(base_term, base);
+    const Eigen::MatrixXd l0 = factor_of(base_term, base);
+    std::vector<double> null_max;
+    std::vector<std::vector<double>> null_each;
+    auto grow_null = [&](int to) {
+      const int from = static_cast<int>(null_max.size());
+      if (to <= from) return;
+      null_max.resize(static_cast<size_t>(to));
+      null_each.resize(static_cast<size_t>(to));
 #pragma omp parallel for schedule(dynamic)
-    for (int b = 0; b < o.bootstrap; ++b) {
-      const auto yy = draw(mu0, sd0, o.seed * 1000003ULL + static_cast<std::uint64_t>(b));
-      null_max[static_cast<size_t>(b)] = max_lr_of(yy, nullptr, &null_each[static_cast<size_t>(b)]);
+      for (int b = from; b < to; ++b) {
+        const Evaluation e = evaluate(draw(mu0, l0, o.seed * 1000003ULL + static_cast<std::uint64_t>(b)));
+        null_max[static_cast<size_t>(b)] = e.max_stat;
+        null_each[static_cast<size_t>(b)] = e.stat;
+      }
+    };
+    grow_null(o.bootstrap);
+    double p = p_of(ev.max_stat, null_max);
+    // Doubled while p lies within 0.01..0.1, up to bootstrap_refine: a p that the first
+    // datasets already put far from the level stops early, one near it gets them all.
+    while (p >= 0.01 && p <= 0.1 && static_cast<int>(null_max.size()) < o.bootstrap_refine) {
+      grow_null(std::min(o.bootstrap_refine, 2 * static_cast<int>(null_max.size()) + 1));
+      p = p_of(ev.max_stat, null_max);
     }
-    int best = 0;
+    rep.bootstrap_used = static_cast<int>(null_max.size());
     for (size_t c = 0; c < terms.size(); ++c) {
-      int above = 0;
-      for (int b = 0; b < o.bootstrap; ++b) above += null_each[static_cast<size_t>(b)][c] >= rep.terms[c].lr;
-      rep.terms[c].p_value = (1.0 + above) / (o.bootstrap + 1.0);
-      if (rep.terms[c].lr > rep.terms[static_cast<size_t>(best)].lr) best = static_cast<int>(c);
+      std::vector<double> each;
+      for (const auto& v : null_each) each.push_back(v[c]);
+      rep.terms[c].p_value = p_of(ev.stat[c], each);
     }
-    rep.max_lr = rep.terms[static_cast<size_t>(best)].lr;
-    int above = 0;
-    for (double v : null_max) above += v >= rep.max_lr;
-    rep.p_family = (1.0 + above) / (o.bootstrap + 1.0);
-    auto sorted = null_max;
-    std::sort(sorted.begin(), sorted.end());
-    rep.critical_lr = sorted[std::min(sorted.size() - 1, static_cast<size_t>(std::ceil((1 - o.significance) * o.bootstrap)))];
+    rep.max_lr = ev.max_stat;
+    rep.p_family = p;
+    rep.p_family_mc_se = std::sqrt(p * (1 - p) / static_cast<double>(null_max.size()));
+    rep.critical_lr = quantile(null_max);
 
-    auto& chosen = rep.terms[static_cast<size_t>(best)];
-    if (rep.p_family < o.significance && chosen.off_excluded) {
+    // A law's gain over its constant is judged against chi-square(1)'s 95 % point: the
+    // constant is the law with equal ends, one parameter less; at a bound of the term's range
+    // the gain's null distribution is half that chi-square's, so the point is conservative
+    // there. One fixed value, the same on the data and in every simulated dataset.
+    std::vector<double> law_critical(terms.size(), kNan);
+    for (size_t c = 0; c < terms.size(); ++c)
+      if (has_law(c)) {
+        law_critical[c] = kProfile95;
+        rep.terms[c].law_p = chi_square_sf(std::max(0.0, rep.terms[c].law_lr), 1);
+      }
+
+    const Decision d = decide(ev, y, null_max, law_critical);
+    auto& chosen = rep.terms[static_cast<size_t>(d.term)];
+    const Term chosen_term = d.law ? law_of(terms[static_cast<size_t>(d.term)]) : terms[static_cast<size_t>(d.term)];
+    const Fit& chosen_fit = d.law ? ev.law[static_cast<size_t>(d.term)] : ev.constant[static_cast<size_t>(d.term)];
+    chosen.law_added = d.law && d.added();
+    if (d.added()) {
       chosen.added = true;
-      // A rival within 2 of the chosen LR (a likelihood ratio of e below) fits the data
-      // about as well: the data do not tell the two apart, and the report says so.
-      for (const auto& t : rep.terms)
-        if (&t != &chosen && std::isfinite(t.lr) && t.lr > chosen.lr - 2.0)
-          chosen.note += (chosen.note.empty() ? "" : "; ") + t.term + " fits almost as well (LR " + fmt(t.lr, 3) +
-                         " against " + fmt(chosen.lr, 3) + "): these data hardly tell them apart";
+      // A rival within 2 of the chosen statistic (a likelihood ratio of e below) fits the
+      // data about as well: the data do not tell the two apart, and the report says so.
+      for (size_t c = 0; c < terms.size(); ++c)
+        if (static_cast<int>(c) != d.term && ev.stat[c] > ev.max_stat - 2.0)
+          chosen.note += (chosen.note.empty() ? "" : "; ") + terms[c].param + " fits almost as well (LR " +
+                         fmt(ev.stat[c], 3) + " against " + fmt(ev.max_stat, 3) + "): these data hardly tell them apart";
+      rep.final_model = describe(chosen_term, chosen_fit,
+                                 "base + " + chosen.term + (d.law ? " (its own moisture law)" : ""));
+      final_term = chosen_term;
+    } else if (d.partial()) {
+      // One term at a time cannot tell one of several effects from a stand-in for an effect
+      // the candidates lack (measured: a bump in alpha alone was given to the friction in 14
+      // of 15 known-world datasets), so the residual is called unexplained.
+      chosen.partial = true;
+      const double span = terms[static_cast<size_t>(d.term)].hi - terms[static_cast<size_t>(d.term)].lo;
+      const bool pinned = chosen.lo <= terms[static_cast<size_t>(d.term)].lo + 1e-3 * span ||
+                          chosen.hi >= terms[static_cast<size_t>(d.term)].hi - 1e-3 * span;
+      chosen.note = "it reduces the residual (LR " + fmt(ev.max_stat, 3) + ", bootstrap p " + fmt(d.p, 2) +
+                    (d.law ? ", with its own moisture law" : "") + ") but leaves chi2 " + fmt(d.chi2) + " on " +
+                    std::to_string(d.dof) +
+                    " dof: it is one of several effects, or stands in for one the candidates lack" +
+                    (pinned ? " (its interval runs to the bound of the emulator's range, " + fmt(chosen.lo) + " .. " +
+                                  fmt(chosen.hi) + ", as a stand-in's does)"
+                            : "");
     } else {
-      chosen.note = rep.p_family >= o.significance ? "the largest LR is not significant over the candidates"
-                                                   : "its interval does not exclude the off value";
+      chosen.note = !d.significant ? "the largest LR is not significant over the candidates"
+                                   : "its interval does not exclude the off value";
     }
 
-    // The decision's false-positive rate and each term's power on this design.
+    // The rule's behaviour on this design, by the same rule: each term's power at a clear
+    // size, and the share of datasets from the fitted null where it adds a term. That share
+    // is drawn from the null that set the critical value, so it is a check of the
+    // bootstrap's calibration (at most the level by construction), not a measured
+    // false-positive rate: that needs data the emulator did not make.
     if (o.power_datasets > 0) {
-      // The whole rule, as on the data: significant, and the term's fit consistent with the
-      // uncertainties (a term that leaves the residual too large is not added; below).
-      auto adds = [&](const std::vector<double>& yy, int* arg) {
-        if (!(max_lr_of(yy, arg, nullptr) > rep.critical_lr)) return false;
-        const Term& t = terms[static_cast<size_t>(*arg)];
-        const Fit f = prob.fit(t, yy);
-        return residual_consistent(chi_square_of(yy, prob.means(t, f), prob.sds(t, f)), n - used_levels - 1);
-      };
       int fp = 0;
 #pragma omp parallel for schedule(dynamic) reduction(+ : fp)
       for (int k = 0; k < o.power_datasets; ++k) {
-        const auto yy = draw(mu0, sd0, (o.seed + 7919) * 1000003ULL + static_cast<std::uint64_t>(k));
-        int arg = -1;
-        fp += adds(yy, &arg);
+        const auto yy = draw(mu0, l0, (o.seed + 7919) * 1000003ULL + static_cast<std::uint64_t>(k));
+        fp += decide(evaluate(yy), yy, null_max, law_critical).added();
       }
-      rep.false_positive_rate = static_cast<double>(fp) / o.power_datasets;
+      rep.null_self_check_rate = static_cast<double>(fp) / o.power_datasets;
       for (size_t c = 0; c < terms.size(); ++c) {
         Fit truth = base;
         truth.phi = rep.terms[c].power_size;
-        const auto mu = prob.means(terms[c], truth), sd = prob.sds(terms[c], truth);
+        const auto mu = prob.means(terms[c], truth);
+        const Eigen::MatrixXd l = factor_of(terms[c], truth);
         int hits = 0;
 #pragma omp parallel for schedule(dynamic) reduction(+ : hits)
         for (int k = 0; k < o.power_datasets; ++k) {
-          const auto yy = draw(mu, sd, (o.seed + 104729 + c) * 1000003ULL + static_cast<std::uint64_t>(k));
-          int arg = -1;
-          hits += adds(yy, &arg) && arg == static_cast<int>(c);
+          const auto yy = draw(mu, l, (o.seed + 104729 + c) * 1000003ULL + static_cast<std::uint64_t>(k));
+          const Decision dk = decide(evaluate(yy), yy, null_max, law_critical);
+          hits += dk.added() && dk.term == static_cast<int>(c);
         }
         rep.terms[c].power = static_cast<double>(hits) / o.power_datasets;
       }
-    }
-    Term final_term_of_family = terms[static_cast<size_t>(best)];
-    Fit final_fit = fits[static_cast<size_t>(best)];
-    // The added term's own moisture law, where the data can carry two values of it.
-    // (The coarse-graining exponent is a law of size, not of moisture: it has none.)
-    if (chosen.added && law_testable && chosen.term != kAdhesionExponentTerm) {
-      Term law = final_term_of_family;
-      law.law = true;
-      const LawFit observed = prob.fit_law(law, y);
-      const Fit lf = prob.fit_at(law, observed.lo, y, nullptr, observed.hi);
-      chosen.law_tested = true;
-      chosen.law_lo_value = observed.lo;
-      chosen.law_hi_value = observed.hi;
-      chosen.law_lr = std::max(0.0, 2 * (observed.nll_constant - observed.nll_law));
-      const auto mu1 = prob.means(final_term_of_family, final_fit), sd1 = prob.sds(final_term_of_family, final_fit);
-      int above = 0;
-#pragma omp parallel for schedule(dynamic) reduction(+ : above)
-      for (int b = 0; b < o.bootstrap; ++b) {
-        const auto yy = draw(mu1, sd1, (o.seed + 15485863) * 1000003ULL + static_cast<std::uint64_t>(b));
-        const LawFit f = prob.fit_law(law, yy);
-        above += 2 * (f.nll_constant - f.nll_law) >= chosen.law_lr;
-      }
-      chosen.law_p = (1.0 + above) / (o.bootstrap + 1.0);
-      if (chosen.law_p < o.significance) {
-        chosen.law_added = true;
-        final_term_of_family = law;
-        final_fit = lf;
-      }
-    }
-    // A significant term that still leaves the residual too large for the uncertainties is
-    // not named: one term at a time cannot tell one of several effects from a stand-in for
-    // an effect the candidates lack (measured: a bump in alpha alone was given to the
-    // friction in 14 of 15 known-world datasets), so the residual is called unexplained and
-    // the term reported as the best partial candidate.
-    if (chosen.added) {
-      const EmulatorFit with = describe(final_term_of_family, final_fit, "");
-      const int dof_with = n - with.k;
-      const double chi2_with = with.z_rms * with.z_rms * n;
-      if (!residual_consistent(chi2_with, dof_with)) {
-        chosen.added = false;
-        chosen.partial = true;
-        const double span = final_term_of_family.hi - final_term_of_family.lo;
-        const bool pinned = chosen.lo <= final_term_of_family.lo + 1e-3 * span ||
-                            chosen.hi >= final_term_of_family.hi - 1e-3 * span;
-        chosen.note = "it reduces the residual (LR " + fmt(chosen.lr, 3) + ", bootstrap p " + fmt(rep.p_family, 2) +
-                      (chosen.law_added ? ", with its own moisture law" : "") + ") but leaves chi2 " +
-                      fmt(chi2_with) + " on " + std::to_string(dof_with) +
-                      " dof: it is one of several effects, or stands in for one the candidates lack" +
-                      (pinned ? " (its interval runs to the bound of the emulator's range, " + fmt(chosen.lo) +
-                                    " .. " + fmt(chosen.hi) + ", as a stand-in's does)"
-                              : "");
-      }
-    }
-    if (chosen.added) {
-      rep.final_model = describe(final_term_of_family, final_fit,
-                                 "base + " + chosen.term + (chosen.law_added ? " (its own moisture law)" : ""));
-      final_term = final_term_of_family;
-      final_phi_hi = final_fit.phi_hi;
     }
   }
   if (rep.final_model.label.empty()) rep.final_model = rep.base;
@@ -760,8 +914,10 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     CrossPrediction cp;
     cp.fitted_on = pair.fitted_name;
     cp.predicted = pair.predicted_name;
-    auto score = [&](const Term& t, double phi) {
-      Fit f = prob.fit_at(t, phi, y, &mask, final_phi_hi);
+    // The term is refitted on the fitted family alone, as the adhesions are: a value taken
+    // from all the data would carry the predicted rows into their own prediction.
+    auto score = [&](const Term& t) {
+      const Fit f = prob.fit(t, y, &mask);
       double z2 = 0;
       int m = 0;
       for (size_t i = 0; i < rows.size(); ++i) {
@@ -774,67 +930,68 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
       n_other = m;
       return m > 0 ? std::sqrt(z2 / m) : kNan;
     };
-    cp.z_rms_base = score(Term{}, 0.0);
-    cp.z_rms_final = final_term.param.empty() ? cp.z_rms_base : score(final_term, rep.final_model.term_value);
+    cp.z_rms_base = score(Term{});
+    cp.z_rms_final = final_term.param.empty() ? cp.z_rms_base : score(final_term);
     cp.n = n_other;
     if (cp.n > 0) rep.cross.push_back(cp);
   }
 
   // Verdict: a term added; else the base model suffices when its residual is consistent
-  // with the stated uncertainties (chi-square, p >= 0.01), or the residual is unexplained.
+  // with the stated uncertainties (chi-square on the joint covariance, p >= 0.01), or the
+  // residual is unexplained; each with a machine-readable reason.
   const bool added = std::any_of(rep.terms.begin(), rep.terms.end(), [](const TermScore& s) { return s.added; });
+  const bool partial = std::any_of(rep.terms.begin(), rep.terms.end(), [](const TermScore& s) { return s.partial; });
   const int dof = n - used_levels;
-  const double chi2 = rep.base.z_rms * rep.base.z_rms * n;
+  const double chi2 = rep.base.chi2;
   const double p_fit = dof > 0 ? chi_square_sf(chi2, dof) : 1.0;
   std::ostringstream c;
   const int dof_final = n - rep.final_model.k;
-  const double chi2_final = rep.final_model.z_rms * rep.final_model.z_rms * n;
+  const double chi2_final = rep.final_model.chi2;
   const double p_final = dof_final > 0 ? chi_square_sf(chi2_final, dof_final) : 1.0;
+  auto list_pct = [&](const std::vector<double>& v) {
+    std::string out;
+    for (size_t i = 0; i < v.size(); ++i) out += (i ? ", " : "") + fmt(v[i]) + " %";
+    return out;
+  };
+  const bool outside_box = !rep.base.pinned_levels.empty() || !rep.base.extrapolated_rows.empty();
   if (added) {
     const auto& s = *std::find_if(rep.terms.begin(), rep.terms.end(), [](const TermScore& t) { return t.added; });
     rep.verdict = "term_added";  // a term that left the residual too large was not added
+    rep.verdict_reason = "term_named";
     c << "Added " << s.term << " = " << fmt(s.value) << " (95 % profile interval " << fmt(s.lo) << " .. " << fmt(s.hi)
-      << ", off value " << fmt(s.off) << " excluded): LR " << fmt(s.lr) << ", bootstrap p over the " << terms.size()
-      << " candidates " << fmt(rep.p_family) << "."
+      << ", off value " << fmt(s.off) << " excluded): LR " << fmt(rep.max_lr) << ", bootstrap p over the "
+      << terms.size() << " candidates " << fmt(rep.p_family) << " (+- " << fmt(rep.p_family_mc_se, 2) << ", "
+      << rep.bootstrap_used << " null datasets)."
       << (std::isfinite(rep.base_heldout.z_rms) && std::isfinite(rep.final_heldout.z_rms)
               ? " Held-out z-RMS " + fmt(rep.base_heldout.z_rms) + " -> " + fmt(rep.final_heldout.z_rms) + "."
               : "")
       << (s.law_added ? " It follows its own moisture law: " + fmt(s.law_lo_value) + " at " + fmt(levels.front()) +
-                            " % -> " + fmt(s.law_hi_value) + " at " + fmt(levels.back()) + " % (LR " + fmt(s.law_lr) +
-                            " against the constant, bootstrap p " + fmt(s.law_p, 2) + ")."
+                            " % -> " + fmt(s.law_hi_value) + " at " + fmt(levels.back()) + " % (gain " + fmt(s.law_lr) +
+                            " over the constant, bootstrap p " + fmt(s.law_p, 2) + ")."
                       : "")
       << " Fitted z-RMS " << fmt(rep.base.z_rms) << " -> "
       << fmt(rep.final_model.z_rms) << " (chi2 " << fmt(chi2_final) << " on " << dof_final << " dof, p "
       << fmt(p_final, 2) << ")."
       << (s.note.empty() ? "" : " Note: " + s.note + ".");
-    if (!rep.final_model.clamped_levels.empty()) {
-      c << " Its wall adhesion is held at the emulator's bound at";
-      for (size_t i = 0; i < rep.final_model.clamped_levels.size(); ++i)
-        c << (i ? ", " : " ") << fmt(rep.final_model.clamped_levels[i]) << " %";
-      c << ": the model asks for more than the emulator covers there.";
-    }
+    if (!rep.final_model.clamped_levels.empty())
+      c << " Its wall adhesion is held at the emulator's bound at " << list_pct(rep.final_model.clamped_levels)
+        << ": the model asks for more than the emulator covers there.";
   } else if (dof <= 0) {
     // As many rows as adhesions: the base model meets every row it can reach, so only a
     // level whose adhesion sits at the emulator's bound leaves a residual, and the data
-    // can neither confirm the model nor call for a term.
-    const double log_lo = std::log10(adhesion->lo), log_hi = std::log10(adhesion->hi);
-    std::vector<std::string> bounded;
-    for (size_t i = 0; i < rep.base.levels.size(); ++i) {
-      const double a = rep.base.log10_adhesion[i];
-      if (std::isfinite(a) && (a >= log_hi - 1e-3 || a <= log_lo + 1e-3))
-        bounded.push_back(fmt(rep.base.levels[i]) + " %");
-    }
-    // A level at its bound has no adhesion left free: its rows are tested as they stand.
-    if (!bounded.empty() && !residual_consistent(chi2, n)) {
+    // can neither confirm the model nor call for a term. A level at its bound has no
+    // adhesion left free: its rows are tested as they stand.
+    if (!rep.base.pinned_levels.empty() && !residual_consistent(chi2, n)) {
       rep.verdict = "unexplained";
-      c << "Unexplained: at ";
-      for (size_t i = 0; i < bounded.size(); ++i) c << (i ? ", " : "") << bounded[i];
-      c << " the measurements lie beyond what the base model reaches within the emulator's adhesion range ("
+      rep.verdict_reason = "outside_box";
+      c << "Unexplained: at " << list_pct(rep.base.pinned_levels)
+        << " the measurements lie beyond what the base model reaches within the emulator's adhesion range ("
         << fmt(adhesion->lo) << " .. " << fmt(adhesion->hi) << " N; fitted z-RMS " << fmt(rep.base.z_rms)
         << "), and with " << n << " rows over " << used_levels
         << " levels no term could be tested. An emulator over a wider range, or more rows per level, is needed.";
     } else {
       rep.verdict = "not_testable";
+      rep.verdict_reason = "too_few_rows";
       c << "Not testable: " << n << " predicted rows over " << used_levels
         << " moisture levels leave the base model no degrees of freedom (it fits them by construction), so the "
            "data can neither confirm it nor call for a term. More rows per level (another observable, the "
@@ -842,18 +999,27 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     }
   } else if (p_fit >= kResidualLevel) {
     rep.verdict = "base_sufficient";
+    rep.verdict_reason = "consistent";
     c << "The base model suffices: its residual is consistent with the uncertainties (chi2 " << fmt(chi2) << " on "
       << dof << " dof, p " << fmt(p_fit, 2) << ") and no candidate improves it significantly.";
   } else {
     rep.verdict = "unexplained";
+    rep.verdict_reason = partial ? "partial_term" : terms.empty() ? "too_few_rows" : outside_box ? "outside_box"
+                                                                                                 : "no_candidate";
     c << "Unexplained: the base model's residual is too large for the uncertainties (chi2 " << fmt(chi2) << " on "
       << dof << " dof, p " << fmt(p_fit, 2) << ") and no candidate term explains it"
-      << (terms.empty() ? " (none could be tested)."
-          : std::any_of(rep.terms.begin(), rep.terms.end(), [](const TermScore& t) { return t.partial; })
-              ? "."
-              : " significantly.");
+      << (terms.empty() ? " (none could be tested)." : partial ? "." : " significantly.");
     for (const auto& t : rep.terms)
       if (t.partial) c << " The best candidate, " << t.term << ", is not named: " << t.note << ".";
+  }
+  // Where the data leave the emulator's box, whatever the verdict: said, never extrapolated silently.
+  if (!rep.base.pinned_levels.empty() && !(rep.verdict_reason == "outside_box" && dof <= 0))
+    c << " The base model's adhesion sits at the emulator's bound (" << fmt(adhesion->lo) << " .. " << fmt(adhesion->hi)
+      << " N) at " << list_pct(rep.base.pinned_levels) << ": the data there ask for more than the emulator covers.";
+  if (!rep.base.extrapolated_rows.empty()) {
+    c << " Rows outside the emulator's design box, their predictions extrapolated:";
+    for (size_t i = 0; i < rep.base.extrapolated_rows.size(); ++i) c << (i ? ", " : " ") << rep.base.extrapolated_rows[i];
+    c << ".";
   }
   rep.conclusion = c.str();
   rep.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -867,7 +1033,7 @@ nlohmann::json EmulatorLoopReport::to_json() const {
     for (const auto& r : f.rows)
       rows.push_back({{"row", r.row}, {"moisture_pct", r.moisture_pct}, {"observable", r.observable},
                       {"measured", r.measured}, {"uncertainty", r.uncertainty}, {"predicted", r.predicted},
-                      {"predicted_sd", r.predicted_sd}, {"z", r.z}});
+                      {"predicted_sd", r.predicted_sd}, {"z", r.z}, {"extrapolated", r.extrapolated}});
     json adh = json::array();
     for (size_t i = 0; i < f.levels.size(); ++i)
       adh.push_back({{"moisture_pct", f.levels[i]},
@@ -876,7 +1042,9 @@ nlohmann::json EmulatorLoopReport::to_json() const {
     return json{{"label", f.label}, {"term", f.term},
                 {"term_value", std::isfinite(f.term_value) ? json(f.term_value) : json(nullptr)},
                 {"term_law", f.term_law}, {"term_values", f.term_values}, {"clamped_levels", f.clamped_levels},
-                {"adhesion", adh}, {"nll", f.nll}, {"n", f.n}, {"k", f.k}, {"z_rms", f.z_rms}, {"rows", rows}};
+                {"pinned_levels", f.pinned_levels}, {"extrapolated_rows", f.extrapolated_rows},
+                {"adhesion", adh}, {"nll", f.nll}, {"chi2", f.chi2}, {"n", f.n}, {"k", f.k}, {"z_rms", f.z_rms},
+                {"rows", rows}};
   };
   auto num = [](double v) { return std::isfinite(v) ? json(v) : json(nullptr); };
   json terms_j = json::array();
@@ -896,7 +1064,9 @@ nlohmann::json EmulatorLoopReport::to_json() const {
   return {{"dataset", dataset},     {"emulator", emulator},         {"preflight", preflight},
           {"not_predicted", not_predicted}, {"base", fit_json(base)}, {"final_model", fit_json(final_model)},
           {"terms", terms_j},       {"max_lr", num(max_lr)},        {"p_family", num(p_family)},
-          {"critical_lr", num(critical_lr)}, {"false_positive_rate", num(false_positive_rate)},
+          {"critical_lr", num(critical_lr)}, {"p_family_mc_se", num(p_family_mc_se)},
+          {"bootstrap_used", bootstrap_used}, {"null_self_check_rate", num(null_self_check_rate)},
+          {"verdict_reason", verdict_reason}, {"provenance", provenance},
           {"heldout_base", held_j(base_heldout)}, {"heldout_final", held_j(final_heldout)},
           {"cross_prediction", cross_j}, {"verdict", verdict},       {"conclusion", conclusion},
           {"wall_s", wall_s}};
@@ -905,7 +1075,7 @@ nlohmann::json EmulatorLoopReport::to_json() const {
 std::string EmulatorLoopReport::text() const {
   std::ostringstream s;
   s << "Loop on emulator " << emulator << " (a reduced model of the DEM: see its error table), dataset " << dataset
-    << "\n\nPre-flight:\n";
+    << (provenance.empty() ? "" : "\n" + provenance) << "\n\nPre-flight:\n";
   for (const auto& p : preflight) s << "  " << p << "\n";
   for (const auto& p : not_predicted) s << "  not predicted: " << p << "\n";
   s << "\nBase model: fitted z-RMS " << fmt(base.z_rms) << " over " << base.n << " rows\n";
@@ -928,8 +1098,10 @@ std::string EmulatorLoopReport::text() const {
         << fmt(t.law_hi_value) << " at the highest, LR against the constant " << fmt(t.law_lr) << ", bootstrap p "
         << fmt(t.law_p, 2) << (t.law_added ? "  ADOPTED" : "  (the constant is kept)") << "\n";
   if (std::isfinite(p_family))
-    s << "  family: max LR " << fmt(max_lr) << ", bootstrap p " << fmt(p_family, 3) << ", critical LR " << fmt(critical_lr)
-      << "; false-positive rate of this decision on null datasets " << fmt(false_positive_rate, 2) << "\n";
+    s << "  family: max LR " << fmt(max_lr) << ", bootstrap p " << fmt(p_family, 3) << " +- " << fmt(p_family_mc_se, 2)
+      << " (" << bootstrap_used << " null datasets), critical LR " << fmt(critical_lr) << "\n"
+      << "  the rule on datasets drawn from its own fitted null adds a term in " << fmt(null_self_check_rate, 2)
+      << " of them: a check of the bootstrap (at most the level by construction), not a false-positive rate\n";
   if (base_heldout.rows > 0) {
     s << "\nHeld out (each row left out, the model refitted, the row predicted; log predictive density, z-RMS):\n";
     s << "  base: " << fmt(base_heldout.lpd) << ", " << fmt(base_heldout.z_rms) << " over " << base_heldout.rows
@@ -946,7 +1118,7 @@ std::string EmulatorLoopReport::text() const {
       s << "  " << c.fitted_on << " -> " << c.predicted << ": " << fmt(c.z_rms_base) << " -> " << fmt(c.z_rms_final)
         << " over " << c.n << " rows\n";
   }
-  s << "\nVerdict: " << verdict << ". " << conclusion << "\n";
+  s << "\nVerdict: " << verdict << " (" << verdict_reason << "). " << conclusion << "\n";
   return s.str();
 }
 
@@ -989,20 +1161,60 @@ Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& rep, const E
   for (const auto& w : per_model) total += w.size();
   while (seeds.size() > 1 && total * seeds.size() > static_cast<size_t>(max_runs)) seeds.pop_back();
   if (total * seeds.size() > static_cast<size_t>(max_runs)) {
-    // An even share of the run limit per model, the chosen one first.
+    // An even share of the run limit per model, the chosen one first. Within a share the
+    // points where the emulator is least sure come first, never the first levels in data
+    // order: a level whose adhesion sits at the emulator's bound, then the largest latent
+    // sd against the dataset's u there; and every level once before any level twice.
     const size_t share = std::max<size_t>(1, static_cast<size_t>(max_runs) / models.size());
     size_t left = static_cast<size_t>(max_runs);
-    for (auto& w : per_model) {
-      w.resize(std::min({w.size(), share, left}));
+    const auto adh = std::find_if(data.inputs.begin(), data.inputs.end(),
+                                  [](const EmulatorInput& in) { return in.param == "adhesion_force"; });
+    const double log_lo = adh != data.inputs.end() ? std::log10(adh->lo) : -kInf;
+    const double log_hi = adh != data.inputs.end() ? std::log10(adh->hi) : kInf;
+    for (size_t k = 0; k < per_model.size(); ++k) {
+      const auto& fit = *models[k];
+      auto& w = per_model[k];
+      auto urgency = [&](const Want& x) {
+        const double a = fit.log10_adhesion[static_cast<size_t>(x.level)];
+        if (a >= log_hi - 1e-3 || a <= log_lo + 1e-3) return std::numeric_limits<double>::infinity();
+        double worst = 0;
+        for (const auto& r : fit.rows)
+          if (r.moisture_pct == fit.levels[static_cast<size_t>(x.level)] && r.uncertainty > 0 &&
+              std::isfinite(r.predicted_sd)) {
+            const auto* info = find_observable(r.observable);
+            if (info && info->experiment == x.e) worst = std::max(worst, r.predicted_sd / r.uncertainty);
+          }
+        return worst;
+      };
+      std::vector<std::pair<double, Want>> ranked;
+      for (const auto& x : w) ranked.push_back({urgency(x), x});
+      std::stable_sort(ranked.begin(), ranked.end(), [](const auto& p, const auto& q) { return p.first > q.first; });
+      std::vector<Want> picked;
+      std::map<int, int> taken;  // per level
+      const size_t want = std::min({w.size(), share, left});
+      for (int round = 0; picked.size() < want; ++round)
+        for (const auto& [u, x] : ranked) {
+          if (picked.size() >= want) break;
+          if (taken[x.level] != round) continue;
+          if (std::any_of(picked.begin(), picked.end(), [&](const Want& p) {
+                return p.level == x.level && p.e == x.e && (x.e == Experiment::kRepose || p.rps == x.rps);
+              }))
+            continue;
+          picked.push_back(x);
+          ++taken[x.level];
+        }
+      w = picked;
       left -= w.size();
     }
-    out.note = "only " + std::to_string(max_runs) + " of " + std::to_string(total) + " points run (the run limit)";
+    out.note = "only " + std::to_string(max_runs) + " of " + std::to_string(total) +
+               " points run (the run limit): the least sure first, every level before a second point at any";
   }
   std::vector<Want> wants;
   for (const auto& w : per_model) wants.insert(wants.end(), w.begin(), w.end());
   SimRequest req;
   req.seeds = seeds;
   req.stage = "confirmation";
+  std::vector<ParamMap> input_values;
   for (const auto& w : wants) {
     const auto& fit = *models[static_cast<size_t>(w.model)];
     SimPoint p;
@@ -1012,6 +1224,7 @@ Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& rep, const E
     p.params = model_inputs(data, inputs, fit.log10_adhesion[static_cast<size_t>(w.level)], fit.term, term_here,
                             std::isfinite(w.rps) ? w.rps : 0.8);
     if (w.e == Experiment::kRepose) p.params.erase("rps");
+    input_values.push_back(p.params);  // the emulator's inputs alone, before the fixed values join them
     for (const auto& [k, v] : data.fixed_params) p.params.emplace(k, v);
     p.options = data.fixed_options;
     if (p.params.count("rolling_friction") && !p.options.count("rolling_model")) p.options["rolling_model"] = "epsd";
@@ -1021,6 +1234,14 @@ Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& rep, const E
   auto res = sim.evaluate(req);
   if (!res.ok()) return res.error();
   out.runs = static_cast<int>(wants.size() * seeds.size());
+  for (size_t i = 0; i < wants.size(); ++i) {
+    ConfirmationRun run;
+    run.experiment = wants[i].e;
+    run.inputs = input_values[i];
+    for (const auto& [name, est] : (*res)[i])
+      if (std::isfinite(est.mean)) run.observables[name] = est.mean, run.replicates = est.replicates;
+    if (!run.observables.empty()) out.simulated.push_back(std::move(run));
+  }
   // Scored on what the decision used: the dataset's own observables (a bulk density and
   // the porosity it came from, or alpha and a feed rate, are one measurement, not two).
   std::set<std::string> measured;
@@ -1120,6 +1341,114 @@ std::string Confirmation::text() const {
                    : "the emulator and the DEM disagree here: rebuild the emulator with more points before trusting the decision")
     << (note.empty() ? "" : " (" + note + ")") << "\n";
   for (const auto& d : disagreements) s << "    " << d << "\n";
+  return s.str();
+}
+
+
+Result<WavesReport> run_emulator_waves(const Dataset& ds, const EmulatorData& start, Simulator& sim,
+                                       const EmulatorLoopOptions& o, const WaveOptions& w) {
+  if (w.max_waves < 0 || w.max_waves > 20) return invalid_argument("max_waves", "must be 0..20");
+  if (w.runs_per_wave < 1 || w.runs_per_wave > 1000) return invalid_argument("runs_per_wave", "must be 1..1000");
+  if (w.run_budget < 0 || w.run_budget > 10000) return invalid_argument("run_budget", "must be 0..10000");
+  if (!(w.sd_ratio > 0 && w.sd_ratio <= 10)) return invalid_argument("sd_ratio", "must lie in (0, 10]");
+  WavesReport out;
+  out.grown = start;
+  std::set<std::tuple<int, ParamMap, std::uint64_t>> have;
+  for (const auto& r : out.grown.runs)
+    if (r.point == 0) have.insert({static_cast<int>(r.experiment), r.params, r.seed});
+  for (int k = 1;; ++k) {
+    auto em = Emulator::fit(out.grown);
+    if (!em.ok()) return em.error();
+    auto rep = run_emulator_loop(ds, *em, o);
+    if (!rep.ok()) return rep.error();
+    Wave wave;
+    wave.index = k;
+    wave.verdict = rep->verdict;
+    wave.verdict_reason = rep->verdict_reason;
+    wave.term = rep->final_model.term;
+    for (const auto& oe : em->observables()) wave.emulator_points = std::max<double>(wave.emulator_points, oe.points);
+    // How sure the emulator is where this decision was made: both models' rows.
+    double ratio = 0;
+    for (const EmulatorFit* fit : {&rep->base, &rep->final_model})
+      for (const auto& r : fit->rows)
+        if (r.uncertainty > 0 && std::isfinite(r.predicted_sd) && r.observable != "adhesion_force_n")
+          ratio = std::max(ratio, r.predicted_sd / r.uncertainty);
+    wave.max_sd_ratio = ratio;
+    out.report = *rep;
+    const bool held = out.waves.size() >= 1 && out.waves.back().verdict == wave.verdict &&
+                      out.waves.back().term == wave.term;
+    const int left = w.run_budget - out.runs;
+    if (held && ratio < w.sd_ratio) out.stop_reason = "converged";
+    else if (k > w.max_waves) out.stop_reason = "wave limit";
+    else if (left <= 0) out.stop_reason = "run budget";
+    if (!out.stop_reason.empty()) {
+      out.waves.push_back(wave);
+      break;
+    }
+    const std::uint64_t seed = w.first_seed + static_cast<std::uint64_t>(k - 1);
+    auto conf = confirm_on_simulator(*rep, *em, ds, sim, {seed}, std::min(w.runs_per_wave, left));
+    if (!conf.ok()) return conf.error();
+    wave.runs = conf->runs;
+    wave.z_rms = conf->z_rms;
+    wave.base_z_rms = conf->base_z_rms;
+    wave.consistent = conf->consistent;
+    wave.disagreements = conf->disagreements;
+    out.runs += conf->runs;
+    const std::string origin = w.label + " / wave " + std::to_string(k);
+    for (const auto& run : conf->simulated) {
+      EmulatorRun r;
+      r.experiment = run.experiment;
+      r.point = 0;
+      r.seed = seed;
+      r.params = run.inputs;
+      r.state = "succeeded";
+      r.observables = run.observables;
+      r.physics_version = out.grown.physics_version;
+      r.added = origin;
+      if (!have.insert({static_cast<int>(r.experiment), r.params, r.seed}).second) continue;  // both models' point
+      EmulatorData trial = out.grown;
+      trial.runs.push_back(r);
+      if (auto st = check_emulator(trial); !st.ok()) {
+        out.notes.push_back("wave " + std::to_string(k) + ": a " + std::string(experiment_name(r.experiment)) +
+                            " run not added (" + st.error().field + ": " + st.error().message + ")");
+        continue;
+      }
+      out.grown.runs.push_back(std::move(r));
+      ++out.added_runs;
+    }
+    out.waves.push_back(wave);
+  }
+  return out;
+}
+
+nlohmann::json WavesReport::to_json() const {
+  using nlohmann::json;
+  auto num = [](double v) { return std::isfinite(v) ? json(v) : json(nullptr); };
+  json ws = json::array();
+  for (const auto& w : waves)
+    ws.push_back({{"wave", w.index}, {"verdict", w.verdict}, {"verdict_reason", w.verdict_reason}, {"term", w.term},
+                  {"emulator_points", w.emulator_points}, {"max_sd_over_u", num(w.max_sd_ratio)}, {"runs", w.runs},
+                  {"dem_vs_emulator_z_rms", num(w.z_rms)}, {"dem_vs_emulator_base_z_rms", num(w.base_z_rms)},
+                  {"consistent", w.consistent}, {"disagreements", w.disagreements}});
+  return {{"waves", ws}, {"stop_reason", stop_reason}, {"runs", runs}, {"added_runs", added_runs}, {"notes", notes}};
+}
+
+std::string WavesReport::text() const {
+  std::ostringstream s;
+  s << "\nWaves (decide on the emulator, run the DEM at the decision's points, add them, decide again):\n";
+  s << "  wave  emulator points  verdict          term                  max sd/u  DEM runs  DEM vs emulator z-RMS\n";
+  for (const auto& w : waves) {
+    char buf[256];
+    std::snprintf(buf, sizeof buf, "  %-4d  %-15s  %-15s  %-20s  %-8s  %-8d  %s\n", w.index, fmt(w.emulator_points).c_str(),
+                  w.verdict.c_str(), w.term.empty() ? "-" : w.term.c_str(), fmt(w.max_sd_ratio, 3).c_str(), w.runs,
+                  w.runs > 0 ? (fmt(w.z_rms, 3) + (std::isfinite(w.base_z_rms) ? " (base " + fmt(w.base_z_rms, 3) + ")" : "") +
+                                (w.consistent ? "" : ", disagree"))
+                                   .c_str()
+                             : "-");
+    s << buf;
+  }
+  s << "  stopped: " << stop_reason << " (" << runs << " DEM runs, " << added_runs << " added to the emulator)\n";
+  for (const auto& n : notes) s << "  " << n << "\n";
   return s.str();
 }
 

@@ -123,6 +123,23 @@ void GaussianProcess::mean_and_variance(const Eigen::VectorXd& x, double& mean, 
   variance = std::max(0.0, sf2_ - k.squaredNorm()) * y_scale_ * y_scale_;
 }
 
+Eigen::MatrixXd GaussianProcess::covariance(const Eigen::MatrixXd& xs) const {
+  const int m = static_cast<int>(xs.rows()), n = static_cast<int>(xt_.cols());
+  const Eigen::MatrixXd xst = xs.transpose();  // column j = point j, contiguous
+  Eigen::MatrixXd v(n, m);                      // K(train, xs), then L^-1 of it
+  for (int j = 0; j < m; ++j)
+    for (int i = 0; i < n; ++i) v(i, j) = kernel_raw(xst.col(j).data(), xt_.col(i).data());
+  llt_.matrixL().solveInPlace(v);
+  Eigen::MatrixXd c = -(v.transpose() * v);
+  for (int j = 0; j < m; ++j)
+    for (int i = 0; i <= j; ++i) {
+      c(i, j) += kernel_raw(xst.col(i).data(), xst.col(j).data());
+      c(j, i) = c(i, j);
+    }
+  for (int j = 0; j < m; ++j) c(j, j) = std::max(0.0, c(j, j));  // as variance(): rounding never makes it negative
+  return c * (y_scale_ * y_scale_);
+}
+
 void GaussianProcess::leave_one_out(Eigen::VectorXd& mean, Eigen::VectorXd& var) const {
   const int n = static_cast<int>(xt_.cols());
   const Eigen::MatrixXd kinv = llt_.solve(Eigen::MatrixXd::Identity(n, n));

@@ -334,6 +334,33 @@ TEST_F(DemctlTest, EmulatorBuildsResumesExportsAndImports) {
   EXPECT_LE(rj["confirmation"]["runs"].get<int>(), 4);
   EXPECT_EQ(rj["confirmation"]["points"][0]["experiment"], "repose");
   EXPECT_TRUE(rj.contains("verdict"));
+  EXPECT_EQ(rj["emulator_sha256"].get<std::string>().size(), 64u);
+
+  // Waves: the DEM at the decision's points, the runs added to the stored emulator (format
+  // 2), the decision made again on the grown one.
+  const std::string waved = dir_->file("emu-waves.json");
+  const auto grown = demctl("loop emu-data --emulator tiny --bootstrap 19 --power-datasets 0 --waves 1 --wave-runs 2 "
+                            "--json " + waved);
+  ASSERT_EQ(grown.code, 0) << grown.err;
+  EXPECT_NE(grown.out.find("Waves (decide on the emulator"), std::string::npos) << grown.out;
+  std::ifstream win(waved);
+  const auto wj = nlohmann::json::parse(win);
+  ASSERT_EQ(wj["waves"]["waves"].size(), 2u) << wj["waves"].dump();
+  EXPECT_LE(wj["waves"]["runs"].get<int>(), 2);
+  const int added = wj["waves"]["added_runs"].get<int>();
+  EXPECT_GT(added, 0) << grown.out << grown.err;
+  const std::string grown_file = dir_->file("tiny-grown.json");
+  ASSERT_EQ(demctl("emulator export tiny " + grown_file).code, 0);
+  std::ifstream gin(grown_file);
+  const auto gj = nlohmann::json::parse(gin);
+  EXPECT_EQ(gj["format"], "dem-emulator/2");
+  EXPECT_EQ(gj["runs"].size(), 12u + static_cast<size_t>(added));
+  // A build under the same name keeps the waves' runs.
+  const auto rebuilt = demctl(build + " --format csv");
+  ASSERT_EQ(rebuilt.code, 0) << rebuilt.err;
+  EXPECT_NE(rebuilt.err.find(std::to_string(12 + added) + " of " + std::to_string(12 + added) + " runs succeeded"),
+            std::string::npos)
+      << rebuilt.err;
 
   // A measured grain adhesion is read through the emulator preset's own coarse-graining,
   // which demctl resolves as the jobs do: at `test` d_model / d_real = 6 mm / 45.4 um.

@@ -347,8 +347,13 @@ TEST(Emulator, AnswersTheLoopAsASimulator) {
   auto out = sim.evaluate(req);
   ASSERT_TRUE(out.ok()) << out.error().to_string();
   const auto& est = (*out)[0].at("repose_angle_deg");
-  EXPECT_NEAR(est.mean, truth(0.3, 0.5), 3 * est.std_error);
-  EXPECT_GT(est.std_error, noise_sd(0.3) / std::sqrt(3.0) * 0.7);
+  const auto* oe = sim.emulator().find(Experiment::kRepose, "repose_angle_deg");
+  ASSERT_NE(oe, nullptr);
+  const auto pred = oe->predict(p.params);
+  // One plausible DEM: the truth within the emulator's latent error and the runs' noise.
+  EXPECT_NEAR(est.mean, truth(0.3, 0.5), 3 * std::sqrt(pred.latent_var + est.std_error * est.std_error));
+  // Its standard error is the mean's own noise over the seeds, as a DEM mean's.
+  EXPECT_NEAR(est.std_error, std::sqrt(pred.sim_var / 3.0), 1e-12);
   req.seeds = {1};
   EXPECT_GT((*sim.evaluate(req))[0].at("repose_angle_deg").std_error, est.std_error);
   // rolling_friction unset: the base model's 0.
@@ -372,6 +377,81 @@ TEST(Emulator, AnswersTheLoopAsASimulator) {
   ASSERT_TRUE(sim.evaluate(req).ok());
   ASSERT_EQ(sim.warnings().size(), 1u);
   EXPECT_NE(sim.warnings()[0].find("outside"), std::string::npos);
+}
+
+// A dataset made from an emulator must carry the noise its rows' uncertainties state: the
+// emulator's latent error (one draw a dataset) and the runs' noise, never the one without
+// the other (before, the latent sd went into u while the values sat on the emulator's mean,
+// so the loop's z-RMS at the truth was 0.3-0.5 and such examples leaned to base_sufficient).
+TEST(Emulator, AnswersAsOnePlausibleDemWithTheNoiseItStates) {
+  auto em = Emulator::fit(simulated(12, 2, 5));  // a sparse design: a latent error worth seeing
+  ASSERT_TRUE(em.ok());
+  EmulatorSimulator sim(std::move(*em));
+  SimPoint p;
+  p.experiment = Experiment::kRepose;
+  p.params = {{"adhesion_force", std::pow(10.0, -8 + 0.45 * (std::log10(2e-6) + 8))}, {"rolling_friction", 0.15}};
+  const auto pred = sim.emulator().find(Experiment::kRepose, "repose_angle_deg")->predict(p.params);
+  ASSERT_GT(pred.latent_var, 0.0);
+  SimRequest req;
+  req.points = {p, p};
+  req.seeds = {1, 2};
+  double sum = 0, sum2 = 0;
+  constexpr int kDraws = 2000;
+  for (int k = 0; k < kDraws; ++k) {
+    req.seeds = {2 * static_cast<std::uint64_t>(k) + 1, 2 * static_cast<std::uint64_t>(k) + 2};  // other runs, another DEM
+    auto out = sim.evaluate(req);
+    ASSERT_TRUE(out.ok());
+    const auto& a = (*out)[0].at("repose_angle_deg");
+    // The same spec and seeds in one request: the same number, as the DEM gives.
+    ASSERT_EQ(a.mean, (*out)[1].at("repose_angle_deg").mean);
+    ASSERT_NEAR(a.std_error, std::sqrt(pred.sim_var / 2), 1e-12);
+    sum += a.mean - pred.mean;
+    sum2 += (a.mean - pred.mean) * (a.mean - pred.mean);
+  }
+  const double mean = sum / kDraws, var = sum2 / kDraws - mean * mean;
+  const double want = pred.latent_var + pred.sim_var / 2;
+  EXPECT_NEAR(mean, 0.0, 4 * std::sqrt(want / kDraws));
+  EXPECT_NEAR(var / want, 1.0, 0.1);  // the sd of a variance of 2000 Gaussian draws is 3 %
+  // The same request again: the same answer (a dataset is reproducible from its seed).
+  req.seeds = {1, 2};
+  EXPECT_EQ((*sim.evaluate(req))[0].at("repose_angle_deg").mean, (*sim.evaluate(req))[0].at("repose_angle_deg").mean);
+}
+
+// Runs added anywhere in the box (a loop's waves): point 0, their origin named, inside the
+// inputs' ranges, each experiment, inputs and seed once; fitted as points of their own.
+TEST(Emulator, TakesAddedRunsInsideItsBoxOnly) {
+  EmulatorData d = simulated(10, 2, 7);
+  const auto plain = Emulator::fit(d);
+  ASSERT_TRUE(plain.ok());
+  EmulatorRun r = d.runs.front();
+  r.point = 0;
+  r.seed = 77;
+  r.params = {{"adhesion_force", 3e-7}, {"rolling_friction", 0.11}};
+  r.added = "loop x / wave 1";
+  EmulatorData with = d;
+  with.runs.push_back(r);
+  EXPECT_TRUE(check_emulator(with).ok());
+  const auto grown = Emulator::fit(with);
+  ASSERT_TRUE(grown.ok());
+  EXPECT_EQ(grown->find(Experiment::kRepose, "repose_angle_deg")->points,
+            plain->find(Experiment::kRepose, "repose_angle_deg")->points + 1);
+  auto again = with;
+  again.runs.push_back(r);
+  EXPECT_FALSE(check_emulator(again).ok());  // the same inputs and seed twice
+  auto unnamed = d;
+  unnamed.runs.push_back(r);
+  unnamed.runs.back().added.clear();
+  EXPECT_EQ(check_emulator(unnamed).error().field, "runs[" + std::to_string(d.runs.size()) + "].added");
+  auto outside = d;
+  outside.runs.push_back(r);
+  outside.runs.back().params["rolling_friction"] = 0.9;
+  EXPECT_FALSE(check_emulator(outside).ok());
+  // Format 2 carries them; a format-1 file may not.
+  auto j = to_json(with);
+  EXPECT_EQ(j["format"], "dem-emulator/2");
+  ASSERT_TRUE(emulator_from_json(j).ok());
+  j["format"] = "dem-emulator/1";
+  EXPECT_FALSE(emulator_from_json(j).ok());
 }
 
 // The emulator the repository ships (data/emulators/quick.json, docs/loop.md): a valid

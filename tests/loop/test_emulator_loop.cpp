@@ -24,24 +24,26 @@ namespace {
 double unit_adhesion(double f) { return (std::log10(f) + 8) / (std::log10(2e-6) + 8); }
 double force_at(double unit) { return std::pow(10.0, -8 + unit * (std::log10(2e-6) + 8)); }
 
+double g_bend = 0;  // a curve in the heap's response to adhesion, which a sparse design misses
+
 double world(const std::string& obs, double f, double mu_r, double rps) {
   const double a = unit_adhesion(f), r = mu_r / 0.4;
-  if (obs == "repose_angle_deg") return 17 + 15 * a + 25 * r;
+  if (obs == "repose_angle_deg") return 17 + 15 * a + 25 * r + g_bend * std::sin(3.14159265358979 * a);
   if (obs == "porosity") return 0.34 + 0.1 * a + 0.01 * r;
   (void)rps;
   return 15 - 8 * a - 0.5 * r;  // alpha_short, g/rev
 }
 
-const Emulator& emulator() {
-  static const Emulator em = [] {
+// The world's runs at a Halton design of `points` points, every point at every seed.
+EmulatorData world_data(int points, std::vector<std::uint64_t> seeds) {
     EmulatorData d;
     d.name = "world";
     d.preset = "analytic";
     d.physics_version = "w";
     d.inputs = *emulator_inputs({"adhesion_force", "rolling_friction", "rps"});
     d.experiments = {Experiment::kRepose, Experiment::kShortFeeder};
-    d.points = 30;
-    d.seeds = {1, 2, 3};
+    d.points = points;
+    d.seeds = std::move(seeds);
     std::mt19937_64 rng(99);
     std::normal_distribution<double> z;
     for (auto e : d.experiments)
@@ -58,7 +60,12 @@ const Emulator& emulator() {
         }
         d.runs.push_back(run);
       }
-    auto fitted = Emulator::fit(d);
+    return d;
+}
+
+const Emulator& emulator() {
+  static const Emulator em = [] {
+    auto fitted = Emulator::fit(world_data(30, {1, 2, 3}));
     EXPECT_TRUE(fitted.ok());
     return *fitted;
   }();
@@ -104,6 +111,10 @@ bool any_added(const EmulatorLoopReport& r) {
 TEST(EmulatorLoop, HiddenRollingResistanceIsNamedAndNothingHiddenAddsNothing) {
   EmulatorLoopOptions o;
   o.bootstrap = 49;
+  // The constant-term rule over many datasets (the laws and the growing null cost five times
+  // as much; the shipped rule's false-positive rate is EmulatorLoopCandidates.NothingHiddenAddsNothing).
+  o.moisture_laws = false;
+  o.bootstrap_refine = 0;
   o.power_datasets = 0;
   o.candidates = {"rolling_friction"};
   const int trials = 50;
@@ -141,6 +152,10 @@ TEST(EmulatorLoop, HiddenRollingResistanceIsNamedAndNothingHiddenAddsNothing) {
 TEST(EmulatorLoop, OutsideTheModelClass) {
   EmulatorLoopOptions o;
   o.bootstrap = 49;
+  // The constant-term rule over many datasets (the laws and the growing null cost five times
+  // as much; the shipped rule's false-positive rate is EmulatorLoopCandidates.NothingHiddenAddsNothing).
+  o.moisture_laws = false;
+  o.bootstrap_refine = 0;
   o.power_datasets = 0;
   o.candidates = {"rolling_friction"};
   const int trials = 20;
@@ -208,6 +223,10 @@ Dataset adhesion_dataset(double hidden_mu_r, double exponent, std::uint64_t seed
 TEST(EmulatorLoop, MeasuredAdhesionNamesTheCoarseGrainingExponent) {
   EmulatorLoopOptions o = with_link({});
   o.bootstrap = 49;
+  // The constant-term rule over many datasets (the laws and the growing null cost five times
+  // as much; the shipped rule's false-positive rate is EmulatorLoopCandidates.NothingHiddenAddsNothing).
+  o.moisture_laws = false;
+  o.bootstrap_refine = 0;
   o.power_datasets = 0;
   o.heldout = false;  // the decision alone over the trials; the report below is scored in full
   o.candidates = {"rolling_friction", kAdhesionExponentTerm};
@@ -264,6 +283,10 @@ TEST(EmulatorLoop, MeasuredAdhesionNamesTheCoarseGrainingExponent) {
 TEST(EmulatorLoop, MeasuredAdhesionMakesOneRowALevelTestable) {
   EmulatorLoopOptions o = with_link({});
   o.bootstrap = 49;
+  // The constant-term rule over many datasets (the laws and the growing null cost five times
+  // as much; the shipped rule's false-positive rate is EmulatorLoopCandidates.NothingHiddenAddsNothing).
+  o.moisture_laws = false;
+  o.bootstrap_refine = 0;
   o.power_datasets = 0;
   o.heldout = false;
   o.candidates = {"rolling_friction"};
@@ -314,7 +337,12 @@ TEST(EmulatorLoop, ReportsItsOwnPowerFalsePositivesAndCrossPrediction) {
   EXPECT_LT(t.lo, 0.2);
   EXPECT_GT(t.hi, 0.2);
   EXPECT_GT(t.power, 0.7);
-  EXPECT_LE(rep->false_positive_rate, 0.2);
+  // Drawn from the null that set the critical value: reported as a check of the bootstrap,
+  // never as the decision's false-positive rate (that needs data the emulator did not make).
+  EXPECT_TRUE(std::isfinite(rep->null_self_check_rate));
+  EXPECT_NE(rep->text().find("not a false-positive rate"), std::string::npos);
+  EXPECT_FALSE(rep->to_json().contains("false_positive_rate"));
+  EXPECT_EQ(rep->verdict_reason, "term_named");
   EXPECT_LT(rep->final_model.z_rms, 0.5 * rep->base.z_rms);
   ASSERT_EQ(rep->cross.size(), 2u);
   // Adhesion fitted to the heap alone mispredicts the feeder without the term.
@@ -383,6 +411,48 @@ TEST(EmulatorLoop, TheChosenModelIsConfirmedOnTheSimulatorItStandsFor) {
   ASSERT_TRUE(capped.ok());
   EXPECT_LE(capped->runs, 6);
   EXPECT_FALSE(capped->note.empty());
+}
+
+// Waves on a sparse emulator of a curved world: each wave runs the simulator at the
+// decision's points and adds them, so the emulator's sd where the loop decides falls; the
+// grown emulator is a valid file of format 2 (the design's file stays format 1).
+TEST(EmulatorLoop, WavesGrowTheEmulatorWhereItDecides) {
+  g_bend = 6;
+  const EmulatorData sparse = world_data(8, {1, 2});
+  const Dataset ds = dataset(0.0, 3);
+  WorldSimulator dem(0.0);
+  EmulatorLoopOptions o;
+  o.bootstrap = 39;
+  o.power_datasets = 0;
+  o.heldout = false;
+  o.candidates = {"rolling_friction"};
+  o.moisture_laws = false;
+  o.bootstrap_refine = 0;
+  WaveOptions w;
+  w.max_waves = 3;
+  w.runs_per_wave = 10;
+  w.run_budget = 30;
+  w.label = "loop test";
+  auto out = run_emulator_waves(ds, sparse, dem, o, w);
+  g_bend = 0;
+  ASSERT_TRUE(out.ok()) << out.error().to_string();
+  std::printf("%s", out->text().c_str());
+  ASSERT_GE(out->waves.size(), 2u);
+  EXPECT_LE(out->runs, w.run_budget);
+  EXPECT_EQ(out->runs, dem.runs());
+  EXPECT_GT(out->added_runs, 0);
+  EXPECT_LT(out->waves.back().max_sd_ratio, out->waves.front().max_sd_ratio) << out->text();
+  EXPECT_TRUE(out->stop_reason == "converged" || out->stop_reason == "wave limit" || out->stop_reason == "run budget");
+  for (const auto& r : out->grown.runs)
+    if (r.point == 0) EXPECT_EQ(r.added.rfind("loop test / wave ", 0), 0u) << r.added;
+  const auto j = to_json(out->grown);
+  EXPECT_EQ(j["format"], "dem-emulator/2");
+  EXPECT_EQ(to_json(sparse)["format"], "dem-emulator/1");
+  auto back = emulator_from_json(j);
+  ASSERT_TRUE(back.ok()) << back.error().to_string();
+  EXPECT_TRUE(check_emulator(*back).ok());
+  EXPECT_EQ(back->runs.size(), out->grown.runs.size());
+  EXPECT_EQ(out->to_json()["waves"].size(), out->waves.size());
 }
 
 TEST(EmulatorLoop, PreflightSaysWhenNoTermCanBeTested) {

@@ -110,9 +110,14 @@ Dataset dataset(const Hidden& h, std::uint64_t seed) {
 std::map<std::string, int> added_terms(const Hidden& h, int trials, std::uint64_t first_seed, int* verdict_base = nullptr,
                                        int* laws = nullptr, int bootstrap = 39, int* clamped = nullptr,
                                        int* unexplained = nullptr,
-                                       std::map<std::string, int>* partial = nullptr) {
+                                       std::map<std::string, int>* partial = nullptr, bool full_rule = false) {
   EmulatorLoopOptions o;
   o.bootstrap = bootstrap;
+  // The shipped rule (every candidate's moisture law in the family, the null grown near the
+  // level) where the test is about it; elsewhere the constants alone, at a fifth of the cost,
+  // and the laws only where the test counts them.
+  o.moisture_laws = full_rule || laws != nullptr;
+  if (!full_rule) o.bootstrap_refine = 0;
   o.heldout = false;  // scored in test_emulator_loop.cpp; here only the decision is counted
   o.power_datasets = 0;
   o.candidates = {"rolling_friction", "wall_adhesion_force", "friction_pp"};
@@ -139,7 +144,7 @@ constexpr int kTrials = 50;
 
 TEST(EmulatorLoopCandidates, NothingHiddenAddsNothing) {
   int base = 0;
-  const auto added = added_terms({}, kTrials, 1, &base);
+  const auto added = added_terms({}, kTrials, 1, &base, nullptr, 39, nullptr, nullptr, nullptr, /*full_rule=*/true);
   int any = 0;
   for (const auto& [term, n] : added) any += n;
   std::printf("nothing hidden, 3 candidates: a term added %d times in %d datasets, base_sufficient %d\n", any, kTrials,

@@ -56,5 +56,29 @@ TEST(Surrogate, InterpolatesASmoothResponseWithNoise) {
   }
 }
 
+// The joint posterior covariance of predictions (R&W eq. 2.24): symmetric, positive
+// semi-definite, variance() on its diagonal, and nearby points' errors nearly one error.
+TEST(Surrogate, JointCovarianceOfPredictions) {
+  const int n = 7;
+  Eigen::MatrixXd x(n, 1);
+  Eigen::VectorXd y(n), nv = Eigen::VectorXd::Constant(n, 0.04);
+  for (int i = 0; i < n; ++i) x(i, 0) = i / double(n - 1), y(i) = std::sin(4 * x(i, 0));
+  GaussianProcess gp;
+  ASSERT_TRUE(gp.fit(x, y, nv));
+  Eigen::MatrixXd q(4, 1);
+  q << 0.05, 0.09, 0.5, 0.95;
+  const Eigen::MatrixXd c = gp.covariance(q);
+  for (int i = 0; i < 4; ++i) {
+    Eigen::VectorXd p(1);
+    p(0) = q(i, 0);
+    EXPECT_NEAR(c(i, i), gp.variance(p), 1e-12 + 1e-9 * gp.variance(p));
+    for (int j = 0; j < 4; ++j) EXPECT_DOUBLE_EQ(c(i, j), c(j, i));
+  }
+  EXPECT_GE(Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(c).eigenvalues().minCoeff(), -1e-12);
+  const auto corr = [&](int i, int j) { return c(i, j) / std::sqrt(c(i, i) * c(j, j)); };
+  EXPECT_GT(corr(0, 1), 0.9);               // 0.04 apart: one error
+  EXPECT_LT(std::abs(corr(0, 3)), corr(0, 1));  // 0.9 apart: far less
+}
+
 }  // namespace
 }  // namespace dem::loop

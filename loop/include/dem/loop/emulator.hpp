@@ -61,6 +61,9 @@ struct ObservableEmulator {
     bool extrapolated = false;  // some input outside its design range
   };
   Prediction predict(const ParamMap& params) const;
+  // The latent joint covariance of predictions at several points (the GP's posterior,
+  // surrogate.hpp): an emulator's errors at nearby points are one error, not several.
+  Eigen::MatrixXd latent_covariance(const std::vector<ParamMap>& at) const;
 };
 
 class Emulator {
@@ -80,9 +83,12 @@ class Emulator {
   std::vector<std::string> not_fitted_;
 };
 
-// The loop's Simulator answered by an emulator, without a DEM run: per point and
-// observable the emulator's mean, with the standard error of a mean over the request's
-// R seeds, sqrt(latent variance + sigma_sim^2 / R). A point outside the design's box is
+// The loop's Simulator answered by an emulator, without a DEM run, as one plausible DEM
+// would answer: per observable a draw of the emulator's latent function jointly over the
+// request's points (its error at nearby points is one error; seeded by the request's
+// stage and seeds), plus each run's simulation noise (keyed by point and seed, as a DEM
+// run is), averaged over the R seeds; the standard error is that mean's own noise,
+// sigma_sim / sqrt(R), as a DEM mean's is. A point outside the design's box is
 // answered (the GP extrapolates to its linear mean) and listed in warnings(); a Params
 // value the emulator has no input for is refused, naming it, unless it equals the
 // emulator's fixed value. Inputs a point leaves unset take the base model's value
@@ -97,6 +103,7 @@ class EmulatorSimulator final : public Simulator {
   nlohmann::json describe() const override;
   std::vector<std::string> warnings() const override;
   int evaluations() const { return evaluations_; }
+  const Emulator& emulator() const { return em_; }
 
  private:
   Emulator em_;

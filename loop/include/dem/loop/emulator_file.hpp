@@ -59,7 +59,9 @@ double radical_inverse(std::uint64_t index, std::uint32_t base);
 
 struct EmulatorRun {
   Experiment experiment = Experiment::kRepose;
-  int point = 0;  // 1-based Halton index; -j: the j-th point of the base line
+  // 1-based Halton index; -j: the j-th point of the base line; 0: a run added anywhere in
+  // the box (a loop's wave, a confirmation), with `added` saying what added it.
+  int point = 0;
   std::uint64_t seed = 0;
   ParamMap params;  // the inputs' values at the point
   // "succeeded" (observables set), "failed" (the run did not give a number: blow-up,
@@ -70,6 +72,7 @@ struct EmulatorRun {
   std::int64_t job_id = 0;
   std::string spec_hash, physics_version, code_version;
   double wall_s = 0;
+  std::string added;  // an added run's origin, e.g. "loop potato / wave 1"; empty for the design's
 };
 
 struct EmulatorData {
@@ -101,7 +104,10 @@ struct EmulatorData {
 };
 
 // Consistency of a file: every run is a design point (index, seed, experiment, the
-// design's values), one physics version across the succeeded runs, at most 4096 points.
+// design's values) or an added run inside the box (point 0, its origin named, each
+// experiment, inputs and seed once), one physics version across the succeeded runs, at
+// most 4096 points. Format 2 ("dem-emulator/2") is written when a file holds added runs;
+// format 1 (the design alone) is still read.
 Status check_emulator(const EmulatorData& d);
 
 nlohmann::json to_json(const EmulatorData& d);

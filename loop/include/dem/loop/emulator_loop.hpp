@@ -23,6 +23,7 @@
 #include <nlohmann/json.hpp>
 
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -36,6 +37,16 @@ inline constexpr char kAdhesionExponentTerm[] = "adhesion_scaling_exponent";
 
 struct EmulatorLoopOptions {
   int bootstrap = 199;        // null datasets of the LR test (smallest p: 1 / (B + 1))
+  // Where the family p falls within 0.01..0.1 the null grows to this many datasets, so
+  // that its Monte Carlo error (+-0.015 at B = 199) cannot flip the decision; <= bootstrap: never.
+  int bootstrap_refine = 999;
+  // Each candidate's own moisture law (linear in moisture, two values) is a candidate too,
+  // in the same max-T family, where the data can carry it.
+  bool moisture_laws = true;
+  // A stated model discrepancy, an sd per observable (its units; adhesion_force_n: log10),
+  // added to every row's variance beside u^2 and the emulator's: what the model is allowed
+  // to miss by without calling for a term.
+  std::map<std::string, double> discrepancy_sd;
   int power_datasets = 200;   // per scenario, for the false-positive rate and each power
   double significance = 0.05; // family-wise over the candidates
   std::uint64_t seed = 1;
@@ -56,6 +67,7 @@ struct RowPrediction {
   double moisture_pct = 0;
   std::string observable;
   double measured = 0, uncertainty = 0, predicted = kNan, predicted_sd = kNan, z = kNan;
+  bool extrapolated = false;  // the model's point lies outside the emulator's design box
 };
 
 struct EmulatorFit {
@@ -68,7 +80,13 @@ struct EmulatorFit {
   // Levels whose wall adhesion (the particles' times the term's ratio) lies outside the
   // emulator's range and was held at its bound: there the model asks for more than it covers.
   std::vector<double> clamped_levels;
-  double nll = kNan;                // negative log likelihood (the constant left out)
+  // Levels whose fitted adhesion sits at the bound of the emulator's adhesion range, and the
+  // rows (their file row numbers) whose prediction lies outside its design box.
+  std::vector<double> pinned_levels;
+  std::vector<int> extrapolated_rows;
+  // Negative log likelihood under the rows' joint covariance (u^2, the discrepancy and the
+  // emulator's latent covariance; the constant left out), and the residual's chi-square on it.
+  double nll = kNan, chi2 = kNan;
   int n = 0, k = 0;
   double z_rms = kNan;              // fitted rows, residual / sqrt(u^2 + emulator variance)
   std::vector<RowPrediction> rows;
@@ -88,8 +106,8 @@ struct TermScore {
   HeldOut heldout;
   double off = 0, value = kNan, lo = kNan, hi = kNan;  // profile interval (95 %)
   bool off_excluded = false;
-  double lr = kNan;        // 2 (nll_base - nll_term)
-  double p_value = kNan;   // bootstrap, of this term's LR alone
+  double lr = kNan;        // 2 (nll_base - nll_term), the constant
+  double p_value = kNan;   // bootstrap, of this term's statistic (the larger of its constant's and its law's LR) alone
   double power = kNan;     // share of datasets simulated with the term at `power_size` where it is added
   double power_size = kNan;
   bool added = false;
@@ -97,8 +115,9 @@ struct TermScore {
   // several effects, or a stand-in for one the candidates lack; not added.
   bool partial = false;
   std::string note;
-  // Once added: its own moisture law (linear in moisture, so monotone), tested against
-  // the constant by a parametric bootstrap from the fitted constant-term model.
+  // Its own moisture law (linear in moisture, so monotone): a candidate in the family, and
+  // the form chosen when its gain over the constant (law_lr) exceeds chi-square(1)'s 95 %
+  // point (law_p: that chi-square's p; conservative where the constant sits at a bound).
   bool law_tested = false, law_added = false;
   double law_lo_value = kNan, law_hi_value = kNan;  // at the lowest and highest level
   double law_lr = kNan, law_p = kNan;
@@ -118,15 +137,26 @@ struct EmulatorLoopReport {
   HeldOut base_heldout, final_heldout;
   std::vector<TermScore> terms;
   double max_lr = kNan, p_family = kNan;  // the max-LR statistic and its bootstrap p
+  double p_family_mc_se = kNan;           // that p's Monte Carlo standard error
+  int bootstrap_used = 0;                 // null datasets drawn (grown near the level)
   double critical_lr = kNan;              // the bootstrap (1 - significance) quantile
-  double false_positive_rate = kNan;      // measured on power_datasets null datasets
+  // The share of power_datasets drawn from the fitted null where the rule adds a term: the
+  // null that set the critical value, so at most the level by construction. A check of the
+  // bootstrap, not a false-positive rate (that needs data the emulator did not make).
+  double null_self_check_rate = kNan;
   std::vector<CrossPrediction> cross;
   // "term_added" (and the residual consistent with the uncertainties), "base_sufficient",
   // "unexplained" (a significant term that leaves the residual too large is reported as
   // partial, not added), "not_testable" (no more rows than adhesions: the base model fits
   // them by construction).
   std::string verdict;
+  // Why, for a machine: "term_named", "consistent", "too_few_rows", "outside_box" (the
+  // data lie beyond the emulator's box: a level pinned at its adhesion bound, or rows
+  // extrapolated), "partial_term" (a term helps but leaves a misfit), "no_candidate"
+  // (structure no candidate explains).
+  std::string verdict_reason;
   std::string conclusion;
+  std::string provenance;  // set by the caller: the emulator's content hash, the code's version
   double wall_s = 0;
   nlohmann::json to_json() const;
   std::string text() const;  // the report a person reads
@@ -148,9 +178,19 @@ struct ConfirmationPoint {
   int replicates = 0;
 };
 
+// One point the confirmation ran: the emulator's inputs there and every observable the
+// simulator gave (the mean over the seeds), what a wave adds to the emulator.
+struct ConfirmationRun {
+  Experiment experiment = Experiment::kRepose;
+  ParamMap inputs;
+  std::map<std::string, double> observables;
+  int replicates = 0;
+};
+
 struct Confirmation {
   int runs = 0;
   std::vector<ConfirmationPoint> points;
+  std::vector<ConfirmationRun> simulated;
   double z_rms = kNan;       // at the chosen model's points
   double base_z_rms = kNan;  // at the base model's, when a term was added (NaN otherwise)
   // Per model: the z's scatter as they should (chi-square p >= 0.01) and no observable is
@@ -168,5 +208,47 @@ Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& report, cons
 
 Result<EmulatorLoopReport> run_emulator_loop(const Dataset& dataset, const Emulator& emulator,
                                              const EmulatorLoopOptions& options = {});
+
+// Waves: the emulator learns where the loop decides. Each wave decides on the emulator,
+// runs the simulator it stands for (the DEM through demd) at the decision's points -- the
+// chosen model's and the base model's fitted points at every level the dataset measures,
+// the least sure first under the wave's run cap (confirm_on_simulator) -- adds those runs to
+// the emulator (added runs, point 0, at the wave's own seed), refits it and decides again.
+// It stops when the emulator's sd at every decision point is below sd_ratio x the row's u
+// and the verdict held over two waves ("converged"), at the wave limit, or at the run budget.
+struct WaveOptions {
+  int max_waves = 3;          // waves of DEM runs at most (the decision after the last is the report's)
+  int runs_per_wave = 30;     // DEM runs a wave at most
+  int run_budget = 60;        // DEM runs in all
+  double sd_ratio = 0.5;      // the emulator's sd at a decision point against the row's u
+  std::uint64_t first_seed = 1001;  // wave k runs at seed first_seed + k - 1
+  std::string label = "loop";       // the added runs' origin: "<label> / wave k"
+};
+
+struct Wave {
+  int index = 0;
+  int runs = 0;                 // DEM runs after this wave's decision (0 for the last)
+  std::string verdict, verdict_reason, term;  // the decision at the start of the wave
+  double max_sd_ratio = kNan;   // largest emulator sd / u over both models' rows
+  double emulator_points = 0;   // points of the emulator this decision was made on
+  // The DEM against the emulator at this wave's points, before they were added.
+  double z_rms = kNan, base_z_rms = kNan;
+  bool consistent = false;
+  std::vector<std::string> disagreements;
+};
+
+struct WavesReport {
+  std::vector<Wave> waves;
+  EmulatorLoopReport report;  // the last decision
+  EmulatorData grown;         // the emulator with every wave's runs added
+  std::string stop_reason;    // "converged", "wave limit", "run budget"
+  int runs = 0, added_runs = 0;
+  std::vector<std::string> notes;  // runs not added, and why
+  nlohmann::json to_json() const;
+  std::string text() const;
+};
+
+Result<WavesReport> run_emulator_waves(const Dataset& dataset, const EmulatorData& emulator, Simulator& simulator,
+                                       const EmulatorLoopOptions& options = {}, const WaveOptions& waves = {});
 
 }  // namespace dem::loop

@@ -23,6 +23,10 @@ class GaussianProcess {
   double variance(const Eigen::VectorXd& x) const;
   // Both at once: the kernel vector is computed once (the emulator loop's hot path).
   void mean_and_variance(const Eigen::VectorXd& x, double& mean, double& variance) const;
+  // The latent function's joint posterior covariance at m points (rows of xs; R&W eq.
+  // 2.24): what the simulator would give there with infinitely many replicates is
+  // uncertain jointly, and nearby points share their error. Its diagonal is variance().
+  Eigen::MatrixXd covariance(const Eigen::MatrixXd& xs) const;
   // Leave-one-out predictions of the training values with the fitted hyperparameters
   // (R&W eq. 5.12): per point the mean and variance of its value (its noise included)
   // given all the others. The linear mean stays the full fit's.
