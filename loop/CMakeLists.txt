@@ -18,3 +18,8 @@ target_link_libraries(dem_loop PUBLIC dem_lab_files dem_core Eigen3::Eigen nlohm
 
 add_executable(demloop src/demloop_main.cpp)
 target_link_libraries(demloop PRIVATE dem_loop CLI11::CLI11 dem_code_version)
+
+# The loop's false-positive rate on held-out DEM runs (bench/loop_heldout_null.cpp; a
+# benchmark, not a unit test: its figures are in bench/RESULTS.md).
+add_executable(loop_heldout_null ${CMAKE_SOURCE_DIR}/bench/loop_heldout_null.cpp)
+target_link_libraries(loop_heldout_null PRIVATE dem_loop CLI11::CLI11)
