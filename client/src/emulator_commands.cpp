@@ -261,7 +261,9 @@ Result<loop::EmulatorData> fetch(Connection& c, const std::string& name, std::st
   v1::Emulator e;
   auto ctx = c.context(true);
   const auto st = c.stub.GetEmulator(ctx.get(), req, &e);
-  if (!st.ok()) return Error{Error::Code::kIo, "server", st.error_message()};
+  if (!st.ok())
+    return Error{st.error_code() == grpc::StatusCode::NOT_FOUND ? Error::Code::kNotFound : Error::Code::kIo, "server",
+                 st.error_message()};
   if (e.stale())
     std::cerr << "demctl: emulator " << name << " is of physics " << e.physics_version()
               << ", not the server's: its runs are stale (rebuild it)\n";

@@ -224,7 +224,10 @@ int run_emulator_loop_command(Connection& c, const v1::Dataset& d, const loop::D
                         "DEM loop's)\n",
            kExitUsage;
   auto data = fetch_emulator(c, dem.emulator);
-  if (!data.ok()) return std::cerr << "demctl: --emulator: " << data.error().to_string() << "\n", kExitJobFailed;
+  // A name the server does not hold is NOT_FOUND (exit 4, docs/service.md), not a failed loop.
+  if (!data.ok())
+    return std::cerr << "demctl: --emulator: " << data.error().to_string() << "\n",
+           data.error().code == Error::Code::kNotFound ? kExitNotFound : kExitJobFailed;
   auto em = loop::Emulator::fit(*data);
   if (!em.ok()) return std::cerr << "demctl: --emulator: " << em.error().to_string() << "\n", kExitJobFailed;
   loop::EmulatorLoopOptions o;
@@ -374,7 +377,10 @@ int synth_command(Connection& c, const loop::SynthFlags& flags, const DemLoopFla
   std::string preset = dem.preset;
   if (!dem.emulator.empty()) {
     auto data = fetch_emulator(c, dem.emulator);
-    if (!data.ok()) return std::cerr << "demctl: --emulator: " << data.error().to_string() << "\n", kExitJobFailed;
+    // A name the server does not hold is NOT_FOUND (exit 4, docs/service.md), not a failed loop.
+  if (!data.ok())
+    return std::cerr << "demctl: --emulator: " << data.error().to_string() << "\n",
+           data.error().code == Error::Code::kNotFound ? kExitNotFound : kExitJobFailed;
     auto em = loop::Emulator::fit(*data);
     if (!em.ok()) return std::cerr << "demctl: --emulator: " << em.error().to_string() << "\n", kExitJobFailed;
     preset = data->preset;

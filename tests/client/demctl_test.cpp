@@ -391,6 +391,10 @@ TEST_F(DemctlTest, EmulatorBuildsResumesExportsAndImports) {
   EXPECT_EQ(bad_input.code, 2);
   EXPECT_NE(bad_input.err.find("stickiness"), std::string::npos);
   EXPECT_NE(demctl("emulator show no-such-emulator").code, 0);
+  // An emulator the server does not hold is NOT_FOUND (4), for the loop and synth alike (was 1).
+  EXPECT_EQ(demctl("loop emu-data --emulator no-such-emulator").code, 4);
+  EXPECT_EQ(demctl("synth --emulator no-such-emulator --out " + dir_->file("x.csv") + " --truth " +
+                   dir_->file("x.json")).code, 4);
 }
 
 TEST_F(DemctlTest, CancelAQueuedJob) {
