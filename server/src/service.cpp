@@ -588,6 +588,39 @@ Status DemServiceImpl::put_emulator(const v1::PutEmulatorRequest& req, v1::Emula
     return invalid("name", "the file is emulator \"" + parsed->name + "\", not \"" + name + "\"");
   // Checked, not fitted: a fit costs the cube of the points, which is the client's to pay.
   if (auto o = loop::check_emulator(*parsed); !o.ok()) return invalid("json: " + o.error().field, o.error().message);
+  // Every run must be a job this server would accept: its inputs with the file's fixed
+  // values and options resolve as a submitted spec does (names known, values within their
+  // physical range), and so does each experiment at both ends of every input's range.
+  auto resolves = [&](loop::Experiment ex, const loop::ParamMap& values, const std::string& field) -> Status {
+    const loop::SimPoint p = parsed->sim_point(ex, values);
+    v1::JobSpec spec;
+    spec.set_kind(ex == loop::Experiment::kRepose        ? v1::REPOSE
+                  : ex == loop::Experiment::kShortFeeder ? v1::SHORT_FEEDER
+                                                         : v1::LONG_FEEDER);
+    spec.set_preset(parsed->preset);
+    char text[32];
+    for (const auto& [k, v] : p.params) {
+      std::snprintf(text, sizeof text, "%.17g", v);
+      if (auto st = set_param(*spec.mutable_params(), k, text); !st.ok())
+        return invalid(field + "." + k, st.error().message);
+    }
+    for (const auto& [k, v] : p.options)
+      if (auto st = set_param(*spec.mutable_params(), k, v); !st.ok()) return invalid(field + "." + k, st.error().message);
+    if (auto r = executor_.resolve(spec); !r.ok())
+      return invalid(field + (r.error().field.empty() ? "" : "." + r.error().field), r.error().message);
+    return {};
+  };
+  for (const auto ex : parsed->experiments)
+    for (const bool upper : {false, true}) {
+      loop::ParamMap end;
+      for (const auto& in : parsed->inputs_of(ex)) end[in.param] = upper ? in.hi : in.lo;
+      if (auto o = resolves(ex, end, std::string("json: inputs (") + (upper ? "hi" : "lo") + " ends)"); !o.ok())
+        return o;
+    }
+  for (size_t i = 0; i < parsed->runs.size(); ++i)
+    if (auto o = resolves(parsed->runs[i].experiment, parsed->runs[i].params, "json: runs[" + std::to_string(i) + "].params");
+        !o.ok())
+      return o;
   v1::Emulator e;
   e.set_name(name);
   e.set_owner(*owner);

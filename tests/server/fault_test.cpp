@@ -175,6 +175,35 @@ TEST(FaultStart, AReadOnlyDatabaseIsRefusedAtStart) {
   EXPECT_NE(s.error().message.find("read-only"), std::string::npos) << s.error().message;
 }
 
+// Emulator files used to be checked for form only: unknown Params, impossible fixed values
+// and input ranges beyond what a job accepts were stored, and the loop decided on them.
+// Each run, and each input's range ends, must now resolve as a submitted job's spec does.
+TEST_F(FaultTest, AnEmulatorWhoseRunsNoJobWouldAcceptIsRefusedByField) {
+  start();
+  auto put = [&](const std::string& fixed, const std::string& rps_hi, v1::Emulator* out = nullptr) {
+    v1::PutEmulatorRequest req;
+    req.set_name("hostile");
+    req.set_json(R"({"format":"dem-emulator/1","name":"hostile","preset":"test","design":{"points":1,"seeds":[1]},)"
+                 R"("inputs":[{"param":"adhesion_force","scale":"log10","lo":1e-8,"hi":2e-6},)"
+                 R"({"param":"rps","scale":"linear","lo":0.4,"hi":)" + rps_hi + R"(,"feeders_only":true}],)"
+                 R"("experiments":["short_feeder"],"fixed_params":{)" + fixed + R"(},"runs":[]})");
+    v1::Emulator e;
+    grpc::ClientContext ctx;
+    return stub_->PutEmulator(&ctx, req, out ? out : &e);
+  };
+  EXPECT_TRUE(put("", "0.82").ok());
+  const auto unknown = put(R"("stickiness":3)", "0.82");
+  EXPECT_EQ(unknown.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(unknown.error_message().find("stickiness"), std::string::npos) << unknown.error_message();
+  const auto impossible = put(R"("sim_time":-7)", "0.82");
+  EXPECT_EQ(impossible.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(impossible.error_message().find("sim_time"), std::string::npos) << impossible.error_message();
+  const auto range = put("", "50");
+  EXPECT_EQ(range.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(range.error_message().find("hi ends"), std::string::npos) << range.error_message();
+  EXPECT_NE(range.error_message().find("rps"), std::string::npos) << range.error_message();
+}
+
 TEST(FaultStart, AFailedStartLeavesNothingBehind) {
   TempDir dir;
   server::ServerConfig c;
