@@ -863,6 +863,76 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
         rep.terms[c].power = static_cast<double>(hits) / o.power_datasets;
       }
     }
+
+    // What this design can see: per candidate the smallest size it detects with power 0.8,
+    // and where the power at the clear size is below 0.8 the added rows that would raise it
+    // most. Both from noise-free data (the expected LR is a chi-square(1)'s noncentrality,
+    // so power 0.8 needs (sqrt(critical) + 0.84)^2): approximations, and said to be.
+    const double need = std::pow(std::sqrt(std::max(rep.critical_lr, 0.0)) + 0.8416, 2);
+    std::map<std::string, std::vector<double>> u_of;  // the dataset's u per observable
+    for (const auto& r : rows)
+      if (r.oe) u_of[r.oe->observable].push_back(r.u);
+    for (size_t c = 0; c < terms.size(); ++c) {
+      auto& s = rep.terms[c];
+      const Term& t = terms[c];
+      auto truth_at = [&](double size) {
+        Fit truth = base;
+        truth.phi = size;
+        return truth;
+      };
+      auto expected_lr = [&](double size) {
+        const auto mu = prob.means(t, truth_at(size));
+        const double jb = prob.joint(base_term, prob.fit(base_term, mu), mu).nll;
+        const double jt = prob.joint(t, prob.fit(t, mu), mu).nll;
+        return std::isfinite(jb - jt) ? std::max(0.0, 2 * (jb - jt)) : 0.0;
+      };
+      const double end = s.power_size >= t.off ? t.hi : t.lo;
+      constexpr int kSizes = 12;
+      for (int k = 1; k <= kSizes; ++k) {
+        const double size = t.off + (end - t.off) * k / kSizes;
+        if (expected_lr(size) >= need) {
+          s.detectable_size = size;
+          break;
+        }
+      }
+      if (!(s.power < 0.8) && std::isfinite(s.power)) continue;
+      const Fit truth = truth_at(s.power_size);
+      const Fit seen = prob.fit(base_term, prob.means(t, truth));  // the base model's best answer to it
+      std::vector<std::pair<double, std::string>> gains;
+      for (size_t l = 0; l < levels.size(); ++l) {
+        if (!std::isfinite(truth.log_f[l]) || !std::isfinite(seen.log_f[l])) continue;
+        for (const auto& oe : em.observables()) {
+          const std::vector<double> speeds =
+              oe.experiment == Experiment::kRepose ? std::vector<double>{0.8} : std::vector<double>{0.4, 0.6, 0.82};
+          double u = kNan;
+          if (auto it = u_of.find(oe.observable); it != u_of.end()) {
+            auto v = it->second;
+            std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
+            u = v[v.size() / 2];
+          }
+          for (double speed : speeds) {
+            Row r;
+            r.level = static_cast<int>(l);
+            r.family = oe.experiment == Experiment::kRepose ? Family::kRepose : Family::kFeeders;
+            r.oe = &oe;
+            r.rps = speed;
+            const auto pt = prob.predict(r, truth.log_f[l], t, prob.phi_at(static_cast<int>(l), t, truth));
+            const auto pb = prob.predict(r, seen.log_f[l], base_term, 0.0);
+            const auto* info = find_observable(oe.observable);
+            const double uu = std::isfinite(u) ? u
+                              : info ? std::max(info->default_abs_uncertainty, info->default_rel_uncertainty * std::abs(pt.mean))
+                                     : kNan;
+            if (!(uu > 0)) continue;
+            const double gain = (pt.mean - pb.mean) * (pt.mean - pb.mean) / (uu * uu + pt.latent_var);
+            gains.push_back({gain, oe.observable + " at " + fmt(levels[l]) + " %" +
+                                       (oe.experiment == Experiment::kRepose ? "" : " and " + fmt(speed, 2) + " rev/s") +
+                                       " (u " + fmt(uu, 3) + "): expected LR gain " + fmt(gain, 3)});
+          }
+        }
+      }
+      std::sort(gains.begin(), gains.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+      for (size_t k = 0; k < gains.size() && k < 3; ++k) s.suggested_rows.push_back(gains[k].second);
+    }
   }
   if (rep.final_model.label.empty()) rep.final_model = rep.base;
 
@@ -1002,6 +1072,13 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     rep.verdict_reason = "consistent";
     c << "The base model suffices: its residual is consistent with the uncertainties (chi2 " << fmt(chi2) << " on "
       << dof << " dof, p " << fmt(p_fit, 2) << ") and no candidate improves it significantly.";
+    // What that rules out, per candidate: the values its interval excludes, and the
+    // smallest size this design would have detected.
+    for (const auto& t : rep.terms)
+      c << " " << t.term << ": the data exclude values outside " << fmt(t.lo, 3) << " .. " << fmt(t.hi, 3)
+        << "; this design detects it (power 0.8) from "
+        << (std::isfinite(t.detectable_size) ? fmt(t.detectable_size, 3) : std::string("no size within the emulator's range"))
+        << ".";
   } else {
     rep.verdict = "unexplained";
     rep.verdict_reason = partial ? "partial_term" : terms.empty() ? "too_few_rows" : outside_box ? "outside_box"
@@ -1051,7 +1128,8 @@ nlohmann::json EmulatorLoopReport::to_json() const {
   for (const auto& t : terms)
     terms_j.push_back({{"term", t.term}, {"off", t.off}, {"value", num(t.value)}, {"lo", num(t.lo)}, {"hi", num(t.hi)},
                        {"off_excluded", t.off_excluded}, {"lr", num(t.lr)}, {"p_value", num(t.p_value)},
-                       {"power", num(t.power)}, {"power_size", num(t.power_size)}, {"added", t.added},
+                       {"power", num(t.power)}, {"power_size", num(t.power_size)},
+                       {"detectable_size", num(t.detectable_size)}, {"suggested_rows", t.suggested_rows}, {"added", t.added},
                        {"note", t.note}, {"partial", t.partial}, {"law_tested", t.law_tested}, {"law_added", t.law_added},
                        {"law_lo_value", num(t.law_lo_value)}, {"law_hi_value", num(t.law_hi_value)},
                        {"law_lr", num(t.law_lr)}, {"law_p", num(t.law_p)},
@@ -1097,6 +1175,14 @@ std::string EmulatorLoopReport::text() const {
       s << "  " << t.term << ", its own moisture law (linear in moisture): " << fmt(t.law_lo_value) << " at the lowest level -> "
         << fmt(t.law_hi_value) << " at the highest, LR against the constant " << fmt(t.law_lr) << ", bootstrap p "
         << fmt(t.law_p, 2) << (t.law_added ? "  ADOPTED" : "  (the constant is kept)") << "\n";
+  for (const auto& t : terms) {
+    if (std::isfinite(t.detectable_size) || !t.suggested_rows.empty())
+      s << "  " << t.term << ": this design detects it with power 0.8 from "
+        << (std::isfinite(t.detectable_size) ? fmt(t.detectable_size, 3) : std::string("no size in the emulator's range"))
+        << " (approximate: noncentral chi-square from noise-free data); the data exclude values outside "
+        << fmt(t.lo, 3) << " .. " << fmt(t.hi, 3) << "\n";
+    for (const auto& r : t.suggested_rows) s << "    a row that would raise its power most: " << r << "\n";
+  }
   if (std::isfinite(p_family))
     s << "  family: max LR " << fmt(max_lr) << ", bootstrap p " << fmt(p_family, 3) << " +- " << fmt(p_family_mc_se, 2)
       << " (" << bootstrap_used << " null datasets), critical LR " << fmt(critical_lr) << "\n"

@@ -7,6 +7,7 @@
 // false-positive rate and power, over many datasets, are what these tests check.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -453,6 +454,35 @@ TEST(EmulatorLoop, WavesGrowTheEmulatorWhereItDecides) {
   EXPECT_TRUE(check_emulator(*back).ok());
   EXPECT_EQ(back->runs.size(), out->grown.runs.size());
   EXPECT_EQ(out->to_json()["waves"].size(), out->waves.size());
+}
+
+// A base_sufficient verdict says what it rules out and what the design could have seen;
+// where a candidate's power is low, the report names the rows that would raise it: here
+// the heap's angle, the one observable that sees rolling resistance, left out of the data.
+TEST(EmulatorLoop, SaysWhatTheDesignDetectsAndWhichRowsWouldRaiseItsPower) {
+  EmulatorLoopOptions o;
+  o.bootstrap = 39;
+  o.power_datasets = 40;
+  o.heldout = false;
+  o.candidates = {"rolling_friction"};
+  o.bootstrap_refine = 0;
+  auto rep = run_emulator_loop(dataset(0.0, 11), emulator(), o);
+  ASSERT_TRUE(rep.ok());
+  ASSERT_EQ(rep->verdict, "base_sufficient") << rep->text();
+  const auto& t = rep->terms[0];
+  EXPECT_GT(t.detectable_size, 0.0);
+  EXPECT_LT(t.detectable_size, 0.2);  // the clear size is named in 49 of 50 known-world datasets
+  EXPECT_NE(rep->conclusion.find("this design detects it (power 0.8) from"), std::string::npos) << rep->conclusion;
+  Dataset blind = dataset(0.0, 11);
+  blind.rows.erase(std::remove_if(blind.rows.begin(), blind.rows.end(),
+                                  [](const Measurement& m) { return m.observable == "repose_angle_deg"; }),
+                   blind.rows.end());
+  auto low = run_emulator_loop(blind, emulator(), o);
+  ASSERT_TRUE(low.ok());
+  ASSERT_EQ(low->terms.size(), 1u);
+  EXPECT_LT(low->terms[0].power, 0.8) << low->text();
+  ASSERT_FALSE(low->terms[0].suggested_rows.empty()) << low->text();
+  EXPECT_EQ(low->terms[0].suggested_rows[0].rfind("repose_angle_deg at ", 0), 0u) << low->terms[0].suggested_rows[0];
 }
 
 TEST(EmulatorLoop, PreflightSaysWhenNoTermCanBeTested) {

@@ -110,6 +110,11 @@ struct TermScore {
   double p_value = kNan;   // bootstrap, of this term's statistic (the larger of its constant's and its law's LR) alone
   double power = kNan;     // share of datasets simulated with the term at `power_size` where it is added
   double power_size = kNan;
+  // The smallest size (the term's value) this design detects with power 0.8, and where
+  // the power is below 0.8 the rows that would raise it most if added (observable, level,
+  // speed); both from noise-free data (a noncentral chi-square): approximations.
+  double detectable_size = kNan;
+  std::vector<std::string> suggested_rows;
   bool added = false;
   // Significant, but the residual stays too large for the uncertainties with it: one of
   // several effects, or a stand-in for one the candidates lack; not added.
