@@ -116,7 +116,7 @@ class SpecCommand : public Command {
     sub.add_option("--tag", tag_, "free text for the lab");
     sub.add_option("--snapshots", snapshots_every_,
                    "particle and wall snapshots for ParaView every SECONDS simulated (fetch: demctl files JOB)")
-        ->check(CLI::NonNegativeNumber);
+        ->check(finite_non_negative());
     sub.add_option("--owner", owner_, "who submits (default: $USER)");
     sub.add_option("--priority", priority_, "higher runs first, -100..100")->check(CLI::Range(-100, 100));
     sub.add_flag("--rerun", rerun_, "compute again even if an identical result is stored");

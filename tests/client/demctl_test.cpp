@@ -73,6 +73,14 @@ TEST_F(DemctlTest, CarelessValuesAreUsageErrors) {
   EXPECT_EQ(empty.code, 2);
   EXPECT_NE(empty.err.find("--preset"), std::string::npos) << empty.err;
   EXPECT_EQ(demctl("emulator build e --preset test --inputs adhesion_force --seeds 1,-2").code, 2);
+  // 2^64 was stored as 2^64 - 1; "nan" snapshots meant none. Both refused, naming the flag.
+  for (const char* bad : {"--seed 18446744073709551616", "--seed 99999999999999999999999", "--snapshots nan",
+                          "--snapshots inf", "--snapshots -1"}) {
+    const auto r = demctl(std::string("submit repose --preset test ") + bad);
+    EXPECT_EQ(r.code, 2) << bad;
+    EXPECT_NE(r.err.find(std::string(bad).substr(0, std::string(bad).find(' '))), std::string::npos) << r.err;
+  }
+  EXPECT_NE(demctl("submit repose --preset test --seed 18446744073709551615 --snapshots 0").code, 2);
   const std::string one = "emulator build e --preset test --inputs adhesion_force --experiments repose --points 4 ";
   for (const char* bad : {"short_feeder=2", "repose=x", "repose=5", "repose=-1", "repose"}) {
     const auto r = demctl(one + "--replicate-points " + bad);
