@@ -13,6 +13,7 @@
 #include <iostream>
 #include <sstream>
 
+#include "dem/text.hpp"
 #include "dem/v1/service.grpc.pb.h"
 #include "session.hpp"
 
@@ -159,6 +160,20 @@ int main(int argc, char** argv) {
   for (auto& cmd : commands) {
     subs.push_back(app.add_subcommand(cmd->name(), cmd->help()));
     cmd->add_options(*subs.back());
+  }
+  // Every text demctl sends is a protobuf string, which must be UTF-8: an argument that is
+  // not used to fail in serialisation with an empty message. Refused here, by its flag.
+  for (int i = 1; i < argc; ++i) {
+    const std::string_view arg(argv[i]);
+    if (const auto bad = dem::text::first_invalid_utf8(arg)) {
+      const bool value_of_flag = i > 1 && argv[i - 1][0] == '-' && arg.rfind("-", 0) != 0;
+      const std::string_view flag = arg.rfind("--", 0) == 0 ? arg.substr(0, arg.find('=')) : std::string_view{};
+      std::cerr << "demctl: " << (value_of_flag ? "the value of " + std::string(argv[i - 1])
+                                  : !flag.empty() ? "the value of " + std::string(flag)
+                                                  : "argument " + std::to_string(i))
+                << " is not valid UTF-8 (byte " << *bad + 1 << "): names, tags, owners and sources are UTF-8 text\n";
+      return kExitUsage;
+    }
   }
   try {
     app.parse(argc, argv);

@@ -81,6 +81,14 @@ TEST_F(DemctlTest, CarelessValuesAreUsageErrors) {
     EXPECT_NE(r.err.find(std::string(bad).substr(0, std::string(bad).find(' '))), std::string::npos) << r.err;
   }
   EXPECT_NE(demctl("submit repose --preset test --seed 18446744073709551615 --snapshots 0").code, 2);
+  // Non-UTF-8 text used to fail in serialisation as "demctl: " and nothing more.
+  for (const char* bad : {"submit repose --preset test --tag \xff\xfe", "submit repose --preset test --owner=a\xc3"}) {
+    const auto r = demctl(bad);
+    EXPECT_EQ(r.code, 2) << bad;
+    EXPECT_NE(r.err.find(std::string(bad).find("--tag") != std::string::npos ? "--tag" : "--owner"), std::string::npos)
+        << r.err;
+    EXPECT_NE(r.err.find("UTF-8"), std::string::npos) << r.err;
+  }
   const std::string one = "emulator build e --preset test --inputs adhesion_force --experiments repose --points 4 ";
   for (const char* bad : {"short_feeder=2", "repose=x", "repose=5", "repose=-1", "repose"}) {
     const auto r = demctl(one + "--replicate-points " + bad);
