@@ -1037,7 +1037,7 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
               : "")
       << (s.law_added ? " It follows its own moisture law: " + fmt(s.law_lo_value) + " at " + fmt(levels.front()) +
                             " % -> " + fmt(s.law_hi_value) + " at " + fmt(levels.back()) + " % (gain " + fmt(s.law_lr) +
-                            " over the constant, bootstrap p " + fmt(s.law_p, 2) + ")."
+                            " over the constant, chi-square(1) p " + fmt(s.law_p, 2) + ")."
                       : "")
       << " Fitted z-RMS " << fmt(rep.base.z_rms) << " -> "
       << fmt(rep.final_model.z_rms) << " (chi2 " << fmt(chi2_final) << " on " << dof_final << " dof, p "
@@ -1173,8 +1173,9 @@ std::string EmulatorLoopReport::text() const {
   for (const auto& t : terms)
     if (t.law_tested)
       s << "  " << t.term << ", its own moisture law (linear in moisture): " << fmt(t.law_lo_value) << " at the lowest level -> "
-        << fmt(t.law_hi_value) << " at the highest, LR against the constant " << fmt(t.law_lr) << ", bootstrap p "
-        << fmt(t.law_p, 2) << (t.law_added ? "  ADOPTED" : "  (the constant is kept)") << "\n";
+        << fmt(t.law_hi_value) << " at the highest, its gain over the constant " << fmt(t.law_lr)
+        << ", chi-square(1) p " << fmt(t.law_p, 2)
+        << (t.law_added ? "  ADOPTED" : t.added || t.partial ? "  (the constant is kept)" : "") << "\n";
   for (const auto& t : terms) {
     if (std::isfinite(t.detectable_size) || !t.suggested_rows.empty())
       s << "  " << t.term << ": this design detects it with power 0.8 from "
