@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <set>
 #include <tuple>
 
@@ -347,7 +348,25 @@ Status check_emulator(const EmulatorData& d) {
         return invalid_argument(field + ".observables." + name, range);
       }
     }
-    if (r.state == "succeeded") versions.insert(r.physics_version);
+    if (r.state == "succeeded") {
+      versions.insert(r.physics_version);
+      if (r.observables.empty())
+        return invalid_argument(field + ".observables", "a succeeded run carries its experiment's numbers");
+    }
+  }
+  // Every succeeded run of an experiment carries the same observables: a run without one
+  // the others have would silently drop out of that observable's fit.
+  std::map<Experiment, std::set<std::string>> carried;
+  for (const auto& r : d.runs)
+    if (r.state == "succeeded")
+      for (const auto& [name, v] : r.observables) carried[r.experiment].insert(name);
+  for (size_t i = 0; i < d.runs.size(); ++i) {
+    const auto& r = d.runs[i];
+    if (r.state != "succeeded") continue;
+    for (const auto& name : carried[r.experiment])
+      if (!r.observables.count(name))
+        return invalid_argument("runs[" + std::to_string(i) + "].observables." + name,
+                                "missing: the experiment's other succeeded runs carry it");
   }
   if (versions.size() > 1) {
     std::string list;

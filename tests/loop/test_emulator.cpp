@@ -217,7 +217,13 @@ TEST(Emulator, RefusesForeignOrImpossibleRunNumbersAndListsWhatItCannotFit) {
   EXPECT_EQ(refused("alpha_short", 10.0), field + "alpha_short");  // a feeder's, on a repose run
   EXPECT_EQ(refused("repose_angle_deg", 1e300), field + "repose_angle_deg");
   EXPECT_EQ(refused("porosity", std::nan("")), field + "porosity");
-  EXPECT_EQ(refused("porosity", 0.45), "accepted");
+  EXPECT_EQ(refused("repose_angle_deg", 33.0), "accepted");
+  // One run's porosity the others lack (or a null dropped from one run's numbers): the
+  // rest would silently leave its fit. Refused, at the first run without it.
+  EXPECT_NE(refused("porosity", 0.45).find(".observables.porosity"), std::string::npos);
+  auto empty = d;
+  empty.runs[first].observables.clear();
+  EXPECT_EQ(check_emulator(empty).error().field, "runs[" + std::to_string(first) + "].observables");
 
   auto huge = d;  // within its range (bulk density has no upper bound) but beyond any fit
   for (auto& r : huge.runs) r.observables["bulk_density_kg_m3"] = 1500 - 10 * r.observables["repose_angle_deg"];
