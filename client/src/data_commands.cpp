@@ -72,54 +72,31 @@ class LoopCommand final : public Command {
  public:
   const char* name() const override { return "loop"; }
   const char* help() const override {
-    return "calibrate the model on a stored dataset, diagnose the residual, try the candidate effects, report";
+    return "decide which model term a stored dataset needs, on an emulator of the DEM grown by DEM runs where it decides";
   }
   void add_options(CLI::App& sub) override {
     sub.add_option("dataset", dataset_, "name or id of a stored dataset")->required();
-    add_dem_flags(sub, dem_);
     sub.add_option("--emulator", dem_.emulator,
-                   "fit and decide on this stored emulator (demctl emulator list) instead of running the DEM");
-    sub.add_option("--bootstrap", dem_.bootstrap, "with --emulator: null datasets of the likelihood-ratio test")
-        ->check(CLI::Range(19, 100000))
+                   "the stored emulator of the DEM it decides on (demctl emulator list); its waves and confirmation "
+                   "run the DEM at its preset")
         ->capture_default_str();
-    sub.add_option("--bootstrap-refine", dem_.bootstrap_refine,
-                   "with --emulator: where p falls within 0.01..0.1 the null grows to this many datasets")
-        ->check(CLI::Range(0, 100000))
-        ->capture_default_str();
-    sub.add_option("--discrepancy", dem_.discrepancy,
-                   "with --emulator: OBSERVABLE=SD, a stated model discrepancy added to every such row's variance "
-                   "(repeatable)");
-    sub.add_option("--waves", dem_.waves,
-                   "with --emulator: waves that run the DEM at the decision's points, add the runs to the emulator "
-                   "(stored on the server, grown) and decide again (0: decide once)")
-        ->check(CLI::Range(0, 20))
-        ->capture_default_str();
-    sub.add_option("--wave-runs", dem_.wave_runs, "with --waves: DEM runs a wave at most")
-        ->check(CLI::Range(1, 1000))
-        ->capture_default_str();
-    sub.add_option("--run-budget", dem_.run_budget, "with --waves: DEM runs of all waves at most")
-        ->check(CLI::Range(0, 10000))
-        ->capture_default_str();
-    sub.add_flag("--confirm", dem_.confirm,
-                 "with --emulator: run the chosen model on the DEM at its fitted points, emulator vs DEM");
-    sub.add_option("--confirm-runs", dem_.confirm_runs, "with --confirm: at most this many DEM runs")
-        ->check(CLI::Range(1, 30))
-        ->capture_default_str();
-    sub.add_option("--power-datasets", dem_.power_datasets,
-                   "with --emulator: simulated datasets per power and false-positive estimate")
-        ->check(CLI::Range(0, 100000))
-        ->capture_default_str();
-    loop::add_run_flags(sub, run_);
+    sub.add_option("--owner", dem_.owner, "who submits the DEM runs of waves and confirmation (default: $USER)");
+    sub.add_option("--priority", dem_.priority, "of those runs, -100..100")->check(CLI::Range(-100, 100));
+    loop::add_loop_flags(sub, flags_);
   }
   int run(Session& s) override {
     dem_.owner = s.owner(dem_.owner);
-    return run_loop_command(s.conn, dataset_, dem_, run_, s.command_line);
+    return run_loop_command(s.conn, dataset_, dem_, flags_, s.command_line);
   }
 
  private:
   std::string dataset_;
-  DemLoopFlags dem_;
-  loop::RunFlags run_;
+  DemLoopFlags dem_ = [] {
+    DemLoopFlags f;
+    f.emulator = "quick";  // the shipped emulator (data/emulators/quick.json)
+    return f;
+  }();
+  loop::LoopFlags flags_;
 };
 
 class SynthCommand final : public Command {

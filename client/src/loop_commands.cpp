@@ -215,152 +215,74 @@ Result<std::pair<double, double>> adhesion_link(const std::string& preset, const
   return std::pair<double, double>{std::log10(s.factor), std::log10(s.coarse_grain_ratio)};
 }
 
-// `demctl loop DATASET --emulator NAME`: the decision on the emulator (emulator_loop.hpp).
-int run_emulator_loop_command(Connection& c, const v1::Dataset& d, const loop::Dataset& ds, const DemLoopFlags& dem,
-                              const loop::RunFlags& run, const std::string& command) {
-  // Refused, not ignored: the emulator's report is text and JSON only.
-  if (!run.html.empty())
-    return std::cerr << "demctl: --html: the loop on an emulator writes --text and --json (the HTML page is the "
-                        "DEM loop's)\n",
-           kExitUsage;
-  auto data = fetch_emulator(c, dem.emulator);
-  // A name the server does not hold is NOT_FOUND (exit 4, docs/service.md), not a failed loop.
-  if (!data.ok())
-    return std::cerr << "demctl: --emulator: " << data.error().to_string() << "\n",
-           data.error().code == Error::Code::kNotFound ? kExitNotFound : kExitJobFailed;
-  auto em = loop::Emulator::fit(*data);
-  if (!em.ok()) return std::cerr << "demctl: --emulator: " << em.error().to_string() << "\n", kExitJobFailed;
-  loop::EmulatorLoopOptions o;
-  const bool adhesion_measured = std::any_of(ds.rows.begin(), ds.rows.end(), [](const loop::Measurement& m) {
-    return m.observable == "adhesion_force_n";
-  });
-  if (adhesion_measured) {  // the rows are read through the model's coarse-graining
-    if (auto link = adhesion_link(data->preset, data->fixed_params, data->fixed_options); link.ok())
-      std::tie(o.adhesion_log10_factor, o.log10_coarse_grain_ratio) = *link;
-    else  // the rows are then not predicted, and the report says so
-      std::cerr << "demctl: the emulator's coarse-graining: " << link.error().to_string() << "\n";
-  }
-  o.bootstrap = dem.bootstrap;
-  o.power_datasets = dem.power_datasets;
-  o.bootstrap_refine = dem.bootstrap_refine;
-  for (const auto& item : dem.discrepancy) {
-    const auto eq = item.find('=');
-    char* end = nullptr;
-    const double sd = eq == std::string::npos ? loop::kNan : std::strtod(item.c_str() + eq + 1, &end);
-    if (eq == std::string::npos || end == item.c_str() + eq + 1 || *end != '\0' || !(sd >= 0) || !std::isfinite(sd))
-      return std::cerr << "demctl: --discrepancy: '" << item << "': OBSERVABLE=SD with a finite SD >= 0\n", kExitUsage;
-    o.discrepancy_sd[item.substr(0, eq)] = sd;
-  }
-  // The loop's candidate names, or the emulator's inputs.
-  const std::map<std::string, std::string> alias = {{"rolling_resistance", "rolling_friction"},
-                                                    {"wall_adhesion", "wall_adhesion_force"},
-                                                    {"moisture_friction", "friction_pp"},
-                                                    {"size_distribution", "size_spread"}};
-  std::stringstream names(run.candidates);
-  for (std::string item; std::getline(names, item, ',');) {
-    if (item.empty()) continue;
-    auto it = alias.find(item);
-    o.candidates.push_back(it == alias.end() ? item : it->second);
-  }
-  std::cerr << "demctl: loop on dataset " << d.id() << " \"" << ds.name << "\" (" << ds.rows.size()
-            << " measurements) on emulator " << dem.emulator << " (" << data->preset << " preset, "
-            << data->runs.size() << " DEM runs; no new runs), bootstrap " << o.bootstrap << ", power datasets "
-            << o.power_datasets << "\n";
-  // Waves: the DEM at the decision's points, added to the emulator, the decision again.
-  std::optional<loop::WavesReport> waves;
-  if (dem.waves > 0) {
-    {  // new runs must be of the emulator's physics: the server says whether it still is
-      v1::GetEmulatorRequest req;
-      req.set_name(dem.emulator);
-      v1::Emulator stored;
-      auto ctx = c.context(true);
-      if (!c.stub.GetEmulator(ctx.get(), req, &stored).ok() || stored.stale())
-        return std::cerr << "demctl: --waves: emulator " << dem.emulator << " is of physics " << data->physics_version
-                         << ", not the server's: new runs would not belong to it (rebuild it)\n",
-               kExitUsage;
-    }
-    DemLoopFlags on_dem = dem;
-    on_dem.preset = data->preset;
-    on_dem.sets.clear();
-    auto sim = make_simulator(c, on_dem, "loop " + ds.name + " / waves on " + dem.emulator);
-    loop::WaveOptions w;
-    w.max_waves = dem.waves;
-    w.runs_per_wave = dem.wave_runs;
-    w.run_budget = dem.run_budget;
-    w.label = "loop " + ds.name;
-    auto wr = loop::run_emulator_waves(ds, *data, *sim, o, w);
-    if (!wr.ok()) return std::cerr << "demctl: waves: " << wr.error().to_string() << "\n", kExitJobFailed;
-    waves = std::move(*wr);
-    if (waves->added_runs > 0) {
-      waves->grown.command = data->command;
-      if (emulator_put(c, waves->grown, dem.owner) != kExitOk)
-        std::cerr << "demctl: the grown emulator was not stored (above); its runs stay in the database as jobs\n";
-      *data = waves->grown;
-      em = loop::Emulator::fit(*data);
-      if (!em.ok()) return std::cerr << "demctl: the grown emulator: " << em.error().to_string() << "\n", kExitJobFailed;
-    }
-  }
-  auto rep = waves ? Result<loop::EmulatorLoopReport>(waves->report) : loop::run_emulator_loop(ds, *em, o);
-  if (!rep.ok()) return std::cerr << "demctl: loop failed: " << rep.error().to_string() << "\n", kExitJobFailed;
-  // What the decision rests on, so a report can be traced to the very emulator and code.
-  const std::string emulator_sha256 = jobs::sha256_hex(loop::to_json(*data).dump());
-  rep->provenance = "emulator " + data->name + " sha256 " + emulator_sha256 + " (physics " + data->physics_version +
-                    ", " + std::to_string(data->runs.size()) + " runs), code " + DEM_CODE_VERSION;
-  if (!run.quiet) std::cout << rep->text();
-  nlohmann::json j = rep->to_json();
-  std::string text = rep->text();  // the terminal's report, the waves' and the confirmation's parts included
-  if (waves) {
-    if (!run.quiet) std::cout << waves->text();
-    text += waves->text();
-    j["waves"] = waves->to_json();
-  }
-  if (dem.confirm) {
-    DemLoopFlags on_dem = dem;
-    on_dem.preset = data->preset;  // the DEM the emulator stands in for
-    on_dem.sets.clear();
-    auto sim = make_simulator(c, on_dem, "loop " + ds.name + " / confirmation on " + dem.emulator);
-    auto conf = loop::confirm_on_simulator(*rep, *em, ds, *sim, data->seeds, dem.confirm_runs);
-    if (!conf.ok()) return std::cerr << "demctl: confirmation: " << conf.error().to_string() << "\n", kExitJobFailed;
-    if (!run.quiet) std::cout << conf->text();
-    text += conf->text();
-    j["confirmation"] = conf->to_json();
-    j["confirmation"]["new_runs"] = sim->cost().simulations;
-    j["confirmation"]["reused_runs"] = sim->cost().reused;
-  }
-  j["command"] = command;
-  j["code_version"] = DEM_CODE_VERSION;
-  j["dataset_id"] = d.id();
-  j["dataset_sha256"] = d.sha256();
-  j["emulator_physics_version"] = data->physics_version;
-  j["emulator_sha256"] = emulator_sha256;
-  if (!run.json.empty() && !(std::ofstream(run.json) << j.dump(2) << "\n"))
-    return std::cerr << "demctl: cannot write " << run.json << "\n", kExitJobFailed;
-  if (!run.text.empty() && !(std::ofstream(run.text) << text))
-    return std::cerr << "demctl: cannot write " << run.text << "\n", kExitJobFailed;
-  return kExitOk;
-}
-
 }  // namespace
 
-int run_loop_command(Connection& c, const std::string& which, const DemLoopFlags& dem, const loop::RunFlags& run,
+// `demctl loop DATASET`: the one loop, on the stored emulator (emulator_loop.hpp); its
+// waves and confirmation run the DEM through demd at the emulator's preset.
+int run_loop_command(Connection& c, const std::string& which, const DemLoopFlags& dem, const loop::LoopFlags& flags,
                      const std::string& command) {
   v1::Dataset d;
   int rc = 0;
   if (!fetch_dataset(c, which, d, rc)) return rc;
   const loop::Dataset ds = to_loop_dataset(d);
-  if (!dem.emulator.empty()) return run_emulator_loop_command(c, d, ds, dem, run, command);
-  auto opt = loop::loop_options_from_flags(run);
-  if (!opt.ok()) return std::cerr << "demctl: " << opt.error().to_string() << "\n", kExitUsage;
-  if (!split_sets(dem.sets, opt->fixed_params, opt->fixed_options)) return kExitUsage;
-  auto sim = make_simulator(c, dem, "loop " + ds.name);
+  auto data = fetch_emulator(c, dem.emulator);
+  // A name the server does not hold is NOT_FOUND (exit 4, docs/service.md), not a failed loop.
+  if (!data.ok()) {
+    std::cerr << "demctl: --emulator: " << data.error().to_string() << "\n";
+    if (data.error().code != Error::Code::kNotFound) return kExitJobFailed;
+    if (dem.emulator == "quick")  // the default: the shipped one, once imported
+      std::cerr << "demctl: the shipped emulator is imported with: demctl emulator import data/emulators/quick.json\n";
+    return kExitNotFound;
+  }
+  auto o = loop::loop_options_from_flags(flags);
+  if (!o.ok()) return std::cerr << "demctl: " << o.error().to_string() << "\n", kExitUsage;
+  const bool adhesion_measured = std::any_of(ds.rows.begin(), ds.rows.end(), [](const loop::Measurement& m) {
+    return m.observable == "adhesion_force_n";
+  });
+  if (adhesion_measured) {  // the rows are read through the model's coarse-graining
+    if (auto link = adhesion_link(data->preset, data->fixed_params, data->fixed_options); link.ok())
+      std::tie(o->adhesion_log10_factor, o->log10_coarse_grain_ratio) = *link;
+    else  // the rows are then not predicted, and the report says so
+      std::cerr << "demctl: the emulator's coarse-graining: " << link.error().to_string() << "\n";
+  }
   std::cerr << "demctl: loop on dataset " << d.id() << " \"" << ds.name << "\" (" << ds.rows.size()
-            << " measurements), DEM preset " << dem.preset << ", at most " << opt->max_simulations
-            << " simulations\n";
-  auto rep = loop::run_loop(ds, *sim, *opt);
-  if (!rep.ok()) return std::cerr << "demctl: loop failed: " << rep.error().to_string() << "\n", kExitJobFailed;
-  rep->reproduction["dataset_id"] = d.id();
-  rep->reproduction["dataset_sha256"] = d.sha256();
-  if (auto st = loop::write_loop_outputs(*rep, ds, run, command, DEM_CODE_VERSION); !st.ok())
+            << " measurements) on emulator " << dem.emulator << " (" << data->preset << " preset, "
+            << data->runs.size() << " DEM runs), bootstrap " << o->bootstrap << ", power datasets "
+            << o->power_datasets << (flags.waves > 0 ? ", waves " + std::to_string(flags.waves) : std::string())
+            << (flags.confirm ? ", confirmation on the DEM" : "") << "\n";
+  if (flags.waves > 0) {  // new runs must be of the emulator's physics: the server says whether it still is
+    v1::GetEmulatorRequest req;
+    req.set_name(dem.emulator);
+    v1::Emulator stored;
+    auto ctx = c.context(true);
+    if (!c.stub.GetEmulator(ctx.get(), req, &stored).ok() || stored.stale())
+      return std::cerr << "demctl: --waves: emulator " << dem.emulator << " is of physics " << data->physics_version
+                       << ", not the server's: new runs would not belong to it (rebuild it)\n",
+             kExitUsage;
+  }
+  std::unique_ptr<ServerSimulator> sim;
+  if (flags.waves > 0 || flags.confirm) {
+    DemLoopFlags on_dem = dem;
+    on_dem.preset = data->preset;  // the DEM the emulator stands in for
+    on_dem.sets.clear();
+    sim = make_simulator(c, on_dem, "loop " + ds.name + " on " + dem.emulator);
+  }
+  auto run = loop::run_loop(ds, *data, sim.get(), *o, flags, "loop " + ds.name);
+  if (!run.ok()) return std::cerr << "demctl: loop failed: " << run.error().to_string() << "\n", kExitJobFailed;
+  if (run->added_runs > 0 && emulator_put(c, run->emulator, dem.owner) != kExitOk)
+    std::cerr << "demctl: the grown emulator was not stored (above); its runs stay in the database as jobs\n";
+  // What the decision rests on, so a report can be traced to the very emulator and code.
+  const std::string emulator_sha256 = jobs::sha256_hex(loop::to_json(run->emulator).dump());
+  run->report.provenance = "emulator " + run->emulator.name + " sha256 " + emulator_sha256 + " (physics " +
+                           run->emulator.physics_version + ", " + std::to_string(run->emulator.runs.size()) +
+                           " runs), code " + DEM_CODE_VERSION;
+  const nlohmann::json extra = {{"command", command},
+                                {"code_version", DEM_CODE_VERSION},
+                                {"dataset_id", d.id()},
+                                {"dataset_sha256", d.sha256()},
+                                {"emulator_physics_version", run->emulator.physics_version},
+                                {"emulator_sha256", emulator_sha256}};
+  if (auto st = loop::write_loop_outputs(*run, flags, extra); !st.ok())
     return std::cerr << "demctl: " << st.error().to_string() << "\n", kExitJobFailed;
   return kExitOk;
 }
@@ -377,10 +299,10 @@ int synth_command(Connection& c, const loop::SynthFlags& flags, const DemLoopFla
   std::string preset = dem.preset;
   if (!dem.emulator.empty()) {
     auto data = fetch_emulator(c, dem.emulator);
-    // A name the server does not hold is NOT_FOUND (exit 4, docs/service.md), not a failed loop.
-  if (!data.ok())
-    return std::cerr << "demctl: --emulator: " << data.error().to_string() << "\n",
-           data.error().code == Error::Code::kNotFound ? kExitNotFound : kExitJobFailed;
+    // A name the server does not hold is NOT_FOUND (exit 4, docs/service.md), not a failed synth.
+    if (!data.ok())
+      return std::cerr << "demctl: --emulator: " << data.error().to_string() << "\n",
+             data.error().code == Error::Code::kNotFound ? kExitNotFound : kExitJobFailed;
     auto em = loop::Emulator::fit(*data);
     if (!em.ok()) return std::cerr << "demctl: --emulator: " << em.error().to_string() << "\n", kExitJobFailed;
     preset = data->preset;

@@ -44,20 +44,14 @@ struct DemLoopFlags {
   std::string owner;
   std::vector<std::string> sets;  // key=value: fixed Params of every run
   int priority = 0;
-  std::string emulator;  // loop: fit and decide on this stored emulator instead of the DEM
-  int bootstrap = 199;       // with emulator: null datasets of the LR test
-  int power_datasets = 200;  // with emulator: datasets per power / false-positive estimate
-  bool confirm = false;      // with emulator: run the chosen model on the DEM at its fitted points
-  int confirm_runs = 30;     // at most this many DEM runs for it
-  int bootstrap_refine = 999;             // with emulator: the null grows to this where p is near the level
-  std::vector<std::string> discrepancy;   // with emulator: OBSERVABLE=SD, the stated model discrepancy
-  int waves = 0;         // with emulator: waves of DEM runs at the decision's points, added to it
-  int wave_runs = 30;    // DEM runs a wave at most
-  int run_budget = 60;   // DEM runs of all waves at most
+  // loop: the stored emulator it decides on (the shipped one by default); synth: make the
+  // dataset from this emulator instead of the DEM (empty: the DEM)
+  std::string emulator;
 };
 
-// `demctl loop DATASET`: fetches the dataset, runs the loop with the DEM through demd.
-int run_loop_command(Connection& c, const std::string& dataset, const DemLoopFlags& dem, const loop::RunFlags& run,
+// `demctl loop DATASET`: fetches the dataset and the emulator, decides on it; waves and a
+// confirmation run the DEM through demd.
+int run_loop_command(Connection& c, const std::string& dataset, const DemLoopFlags& dem, const loop::LoopFlags& flags,
                      const std::string& command);
 // `demctl synth`: a "measured" dataset from the DEM through demd; --import NAME also
 // stores it on the server.

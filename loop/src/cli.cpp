@@ -1,9 +1,9 @@
 #include "dem/loop/cli.hpp"
 
-#include "dem/loop/report.hpp"
-
 #include <algorithm>
 #include <cctype>
+#include <cmath>
+#include <map>
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -149,57 +149,68 @@ Status write_synth_outputs(SynthResult& res, const SynthFlags& f, const std::str
   return {};
 }
 
-void add_run_flags(CLI::App& app, RunFlags& f) {
+void add_loop_flags(CLI::App& app, LoopFlags& f) {
   app.add_option("--json", f.json, "write the report as JSON");
-  app.add_option("--html", f.html, "write the report as a self-contained HTML page");
   app.add_option("--text", f.text, "write the terminal report to a file too");
-  app.add_option("--max-simulations", f.max_simulations, "budget of executed simulations")
-      ->check(CLI::Range(1, 100000))
-      ->capture_default_str();
-  app.add_option("--rounds", f.rounds, "most rounds of adding a term")->check(CLI::Range(0, 5))->capture_default_str();
-  app.add_option("--base-levels", f.base_levels, "adhesion levels of the coarse base design (default 6)")
-      ->check(CLI::Range(3, 20));
   app.add_option("--candidates", f.candidates,
-                 "candidate effects to try, comma-separated (default all: rolling_resistance, liquid_bridges, "
-                 "wall_adhesion, moisture_friction, size_distribution)");
+                 "candidate effects to try, comma-separated: the emulator's inputs (rolling_friction, "
+                 "wall_adhesion_force, friction_pp, size_spread, liquid_bridge_volume) or the lab's names for them "
+                 "(rolling_resistance, wall_adhesion, moisture_friction, size_distribution, liquid_bridges); "
+                 "default: every input of the emulator but adhesion and speed");
   app.add_flag("--quiet", f.quiet, "no terminal report");
+  app.add_option("--bootstrap", f.bootstrap, "null datasets of the likelihood-ratio test")
+      ->check(CLI::Range(19, 100000))
+      ->capture_default_str();
+  app.add_option("--bootstrap-refine", f.bootstrap_refine,
+                 "where p falls within 0.01..0.1 the null grows to this many datasets")
+      ->check(CLI::Range(0, 100000))
+      ->capture_default_str();
+  app.add_option("--power-datasets", f.power_datasets, "simulated datasets per power and self-check estimate")
+      ->check(CLI::Range(0, 100000))
+      ->capture_default_str();
+  app.add_option("--discrepancy", f.discrepancy,
+                 "OBSERVABLE=SD, a stated model discrepancy added to every such row's variance (repeatable)");
+  app.add_option("--waves", f.waves,
+                 "waves that run the simulator at the decision's points, add the runs to the emulator and decide "
+                 "again (0: decide once)")
+      ->check(CLI::Range(0, 20))
+      ->capture_default_str();
+  app.add_option("--wave-runs", f.wave_runs, "with --waves: simulator runs a wave at most")
+      ->check(CLI::Range(1, 1000))
+      ->capture_default_str();
+  app.add_option("--run-budget", f.run_budget, "with --waves: simulator runs of all waves at most")
+      ->check(CLI::Range(0, 10000))
+      ->capture_default_str();
+  app.add_flag("--confirm", f.confirm, "run the chosen model (and the base) on the simulator at its fitted points");
+  app.add_option("--confirm-runs", f.confirm_runs, "with --confirm: at most this many runs")
+      ->check(CLI::Range(1, 30))
+      ->capture_default_str();
 }
 
-Result<LoopOptions> loop_options_from_flags(const RunFlags& f) {
-  LoopOptions opt;
-  opt.max_simulations = f.max_simulations;
-  opt.max_rounds = f.rounds;
-  if (f.base_levels > 0) opt.base_levels = f.base_levels;
-  if (!f.candidates.empty()) {
-    std::vector<Candidate> keep;
-    for (const auto& name : split_commas(f.candidates)) {
-      bool found = false;
-      for (const auto& c : opt.candidates)
-        if (c.name == name) keep.push_back(c), found = true;
-      if (!found) {
-        std::string known;
-        for (const auto& c : opt.candidates) known += (known.empty() ? "" : ", ") + c.name;
-        return invalid_argument("--candidates", "unknown candidate \"" + name + "\" (known: " + known + ")");
-      }
-    }
-    opt.candidates = keep;
+Result<EmulatorLoopOptions> loop_options_from_flags(const LoopFlags& f) {
+  EmulatorLoopOptions o;
+  o.bootstrap = f.bootstrap;
+  o.bootstrap_refine = f.bootstrap_refine;
+  o.power_datasets = f.power_datasets;
+  for (const auto& item : f.discrepancy) {
+    const auto eq = item.find('=');
+    double sd = kNan;
+    if (eq == std::string::npos || eq == 0 || !parse_number(item.substr(eq + 1), sd) || !(sd >= 0) ||
+        !std::isfinite(sd))
+      return invalid_argument("--discrepancy", "'" + item + "': OBSERVABLE=SD with a finite SD >= 0");
+    o.discrepancy_sd[item.substr(0, eq)] = sd;
   }
-  return opt;
-}
-
-Status write_loop_outputs(LoopReport& rep, const Dataset& ds, const RunFlags& f, const std::string& command,
-                          const std::string& code_version) {
-  rep.reproduction["command"] = command;
-  rep.reproduction["code_version"] = code_version;
-  const std::string text = report_text(rep);
-  if (!f.quiet) std::cout << text;
-  if (!f.text.empty())
-    if (auto st = write_file(f.text, text); !st.ok()) return st;
-  if (!f.json.empty())
-    if (auto st = write_file(f.json, report_json(rep).dump(2) + "\n"); !st.ok()) return st;
-  if (!f.html.empty())
-    if (auto st = write_file(f.html, report_html(rep, ds)); !st.ok()) return st;
-  return {};
+  // The lab's names for the emulator's inputs (the names the loop's reports used before).
+  const std::map<std::string, std::string> alias = {{"rolling_resistance", "rolling_friction"},
+                                                    {"wall_adhesion", "wall_adhesion_force"},
+                                                    {"moisture_friction", "friction_pp"},
+                                                    {"size_distribution", "size_spread"},
+                                                    {"liquid_bridges", "liquid_bridge_volume"}};
+  for (const auto& item : split_commas(f.candidates)) {
+    auto it = alias.find(item);
+    o.candidates.push_back(it == alias.end() ? item : it->second);
+  }
+  return o;
 }
 
 }  // namespace dem::loop

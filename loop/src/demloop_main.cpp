@@ -1,20 +1,22 @@
 // demloop: the loop with measured data, from the command line.
 //   demloop synth --out D.csv --truth T.json [--term rolling_friction=0.1] ...
-//   demloop run D.csv --simulator standin [--json R.json] [--html R.html]
+//   demloop run D.csv --simulator standin [--json R.json] [--waves 2] [--confirm]
 //   demloop reduce-feed --run 0.4:log1.csv --run 0.6:log2.csv --moisture 8 --feeder short
 //   demloop reduce-shear points.csv --preshear-sigma 10000 --bulk-density 650 --moisture 8
-// Only the analytic stand-in simulator is available here; the DEM runs through the
-// server with `demctl synth` and `demctl loop`, which take the same flags.
+// Only the analytic stand-in simulator is available here: `run` builds an emulator of it
+// over a Halton design and decides with the one loop (loop.hpp), as `demctl loop` does on
+// the DEM's emulator through the server, with the same flags.
 #include "dem/loop/cli.hpp"
 #include "dem/loop/dataset.hpp"
+#include "dem/loop/emulator_file.hpp"
 #include "dem/loop/loop.hpp"
 #include "dem/loop/reduction.hpp"
-#include "dem/loop/report.hpp"
 #include "dem/loop/standin.hpp"
 #include "dem/loop/synth.hpp"
 
 #include <CLI/CLI.hpp>
 
+#include <algorithm>
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -48,12 +50,19 @@ int main(int argc, char** argv) {
   // ---- run ----
   auto* run = app.add_subcommand("run", "run the loop on a dataset");
   std::string r_data, r_sim = "standin";
-  RunFlags rf_flags;
+  LoopFlags loop_flags;
   double r_sim_noise = 1.0;
+  int r_points = 40, r_base_line = 6;
   run->add_option("dataset", r_data, "dataset CSV (docs/measurements.md)")->required();
   run->add_option("--simulator", r_sim, "simulator: standin (the DEM runs through demctl loop)");
   run->add_option("--sim-noise", r_sim_noise, "stand-in simulation-noise scale");
-  add_run_flags(*run, rf_flags);
+  run->add_option("--design-points", r_points, "Halton points of the stand-in's emulator")
+      ->check(CLI::Range(8, 400))
+      ->capture_default_str();
+  run->add_option("--base-line", r_base_line, "points on the base model's slice besides them")
+      ->check(CLI::Range(0, 40))
+      ->capture_default_str();
+  add_loop_flags(*run, loop_flags);
 
   // ---- reduce-feed ----
   auto* rf = app.add_subcommand("reduce-feed", "load-cell logs -> X per run and alpha (rows of the dataset format)");
@@ -97,11 +106,39 @@ int main(int argc, char** argv) {
       if (!ds.ok()) return std::cerr << "refused: " << ds.error().to_string() << "\n", 1;
       auto sim = make_simulator(r_sim, r_sim_noise);
       if (!sim) return std::cerr << "unknown simulator '" << r_sim << "' (only 'standin' here)\n", 2;
-      auto opt = loop_options_from_flags(rf_flags);
+      auto opt = loop_options_from_flags(loop_flags);
       if (!opt.ok()) return std::cerr << opt.error().to_string() << "\n", 2;
-      auto rep = run_loop(*ds, *sim, *opt);
+      // The stand-in's emulator: every input the stand-in has, all three experiments.
+      EmulatorData design;
+      design.name = "standin";
+      design.preset = "standin";
+      design.physics_version = "standin";
+      design.command = cmdline;
+      design.points = r_points;
+      design.base_line = r_base_line;
+      design.seeds = {1, 2};
+      // The experiments the dataset's rows need, in a fixed order.
+      for (auto e : {Experiment::kRepose, Experiment::kShortFeeder, Experiment::kLongFeeder})
+        if (std::any_of(ds->rows.begin(), ds->rows.end(), [e](const Measurement& m) { return experiment_of(m) == e; }))
+          design.experiments.push_back(e);
+      if (design.experiments.empty())
+        return std::cerr << "refused: no row of " << r_data << " is predicted by a repose or feeder run\n", 1;
+      design.inputs = default_emulator_inputs();
+      std::cerr << "demloop: the stand-in's emulator: " << r_points << " Halton points and " << r_base_line
+                << " on the base line, " << design.inputs.size() << " inputs, " << design.experiments.size()
+                << " experiments, seeds 1 and 2\n";
+      auto data = build_emulator(design, *sim);
+      if (!data.ok()) return std::cerr << data.error().to_string() << "\n", 1;
+      const int design_runs = sim->cost().simulations;
+      auto rep = run_loop(*ds, *data, sim.get(), *opt, loop_flags, "demloop " + ds->name);
       if (!rep.ok()) return std::cerr << rep.error().to_string() << "\n", 1;
-      if (auto st = write_loop_outputs(*rep, *ds, rf_flags, cmdline, DEM_CODE_VERSION); !st.ok())
+      rep->report.provenance = "STAND-IN: an emulator of the analytic stand-in (loop/src/standin.cpp), not of the "
+                               "DEM: " + std::to_string(design_runs) + " design runs, " +
+                               std::to_string(sim->cost().simulations - design_runs) + " after; code " +
+                               DEM_CODE_VERSION;
+      const nlohmann::json extra = {{"command", cmdline}, {"code_version", DEM_CODE_VERSION},
+                                    {"simulator", sim->describe()}};
+      if (auto st = write_loop_outputs(*rep, loop_flags, extra); !st.ok())
         return std::cerr << st.error().to_string() << "\n", 1;
       return 0;
     }

@@ -59,6 +59,9 @@ std::vector<EmulatorInput> default_emulator_inputs() {
       {"wall_adhesion_force", true, 1e-8, 2e-6, "N", false, "particle-wall adhesion, its own value"},
       {"friction_pp", false, 0.2, 0.8, "-", false, "particle-particle Coulomb friction"},
       {"size_spread", false, 0.0, 0.2, "-", false, "lognormal size distribution, sigma of ln d"},
+      // The stand-in's range: a DEM design scales a bridge's volume with its model particle's.
+      {"liquid_bridge_volume", false, 0.0, 2e-15, "m^3", false,
+       "capillary liquid bridges (Willett et al. 2000), volume per bridge"},
       {"rps", false, 0.4, 0.82, "rev/s", true, "screw speed of the real machine (the lab's range)"},
   };
 }
@@ -338,7 +341,9 @@ Status check_emulator(const EmulatorData& d) {
     // would otherwise add an observable, or drop one from the fit, silently).
     for (const auto& [name, value] : r.observables) {
       const ObservableInfo* info = find_observable(name);
-      if (info == nullptr || info->experiment != r.experiment)
+      // The feed rate is either feeder's (its feeder column says which).
+      const bool feeder_rate = name == "feed_rate_g_s" && r.experiment == Experiment::kLongFeeder;
+      if (info == nullptr || (info->experiment != r.experiment && !feeder_rate))
         return invalid_argument(field + ".observables." + name, std::string("not an observable of ") +
                                                                     std::string(experiment_name(r.experiment)));
       if (!std::isfinite(value) || value < info->min_value || value > info->max_value) {

@@ -1152,7 +1152,7 @@ nlohmann::json EmulatorLoopReport::to_json() const {
 
 std::string EmulatorLoopReport::text() const {
   std::ostringstream s;
-  s << "Loop on emulator " << emulator << " (a reduced model of the DEM: see its error table), dataset " << dataset
+  s << "Loop on emulator " << emulator << " (a reduced model of its simulator: see its error table), dataset " << dataset
     << (provenance.empty() ? "" : "\n" + provenance) << "\n\nPre-flight:\n";
   for (const auto& p : preflight) s << "  " << p << "\n";
   for (const auto& p : not_predicted) s << "  not predicted: " << p << "\n";

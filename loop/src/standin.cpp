@@ -35,6 +35,7 @@
 // the same point and seed always give the same numbers.
 #include "dem/loop/standin.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <random>
@@ -119,8 +120,9 @@ Result<std::vector<SimOutcome>> StandinSimulator::evaluate(const SimRequest& req
       std::normal_distribution<double> z(0, 1);
       const double s = options_.noise_scale;
       if (pt.experiment == Experiment::kRepose) {
-        const double por = (*clean)["porosity"] + s * 0.004 * z(rng);
-        reps["repose_angle_deg"].push_back((*clean)["repose_angle_deg"] + s * 0.8 * z(rng));
+        // The noise keeps a heap a heap: no angle beyond 90 deg, no porosity beyond 0..1.
+        const double por = std::clamp((*clean)["porosity"] + s * 0.004 * z(rng), 0.0, 0.99);
+        reps["repose_angle_deg"].push_back(std::clamp((*clean)["repose_angle_deg"] + s * 0.8 * z(rng), 0.0, 90.0));
         reps["porosity"].push_back(por);
         reps["bulk_density_kg_m3"].push_back((*clean)["bulk_density_kg_m3"] / (1 - (*clean)["porosity"]) * (1 - por));
       } else {

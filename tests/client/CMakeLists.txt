@@ -14,7 +14,7 @@ target_compile_definitions(client_tests PRIVATE DEMD_FAKE_PATH="$<TARGET_FILE:de
 add_dependencies(client_tests demd_fake demctl)
 gtest_discover_tests(client_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS service)
 
-# The loop end to end on the real DEM through the real demd (test preset, a few minutes).
+# The one loop end to end on the real DEM through the real demd (test preset, a few minutes).
 if(TARGET dem_jobs)
   add_executable(loop_e2e_tests loop_e2e_test.cpp)
   target_link_libraries(loop_e2e_tests PRIVATE dem_fake_executor nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)

@@ -409,6 +409,15 @@ TEST_F(DemctlTest, EmulatorBuildsResumesExportsAndImports) {
   EXPECT_NE(demctl("emulator show no-such-emulator").code, 0);
   // An emulator the server does not hold is NOT_FOUND (4), for the loop and synth alike (was 1).
   EXPECT_EQ(demctl("loop emu-data --emulator no-such-emulator").code, 4);
+  // One loop: without --emulator it decides on the shipped `quick`, and says how to import
+  // it where the server lacks it; the retired DEM-only loop's flags are refused.
+  const auto no_quick = demctl("loop emu-data");
+  EXPECT_EQ(no_quick.code, 4);
+  EXPECT_NE(no_quick.err.find("demctl emulator import data/emulators/quick.json"), std::string::npos) << no_quick.err;
+  EXPECT_EQ(demctl("loop emu-data --emulator tiny --max-simulations 10").code, 2);
+  const auto bad_discrepancy = demctl("loop emu-data --emulator tiny --discrepancy porosity=-1");
+  EXPECT_EQ(bad_discrepancy.code, 2);
+  EXPECT_NE(bad_discrepancy.err.find("--discrepancy"), std::string::npos) << bad_discrepancy.err;
   EXPECT_EQ(demctl("synth --emulator no-such-emulator --out " + dir_->file("x.csv") + " --truth " +
                    dir_->file("x.json")).code, 4);
 }

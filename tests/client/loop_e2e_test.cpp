@@ -1,12 +1,14 @@
-// The loop end to end on the real DEM (test preset) through the real demd: `demctl synth`
-// makes a dataset with a hidden term (rolling resistance) and imports it, `demctl loop`
-// calibrates, diagnoses and tries candidates with every simulation a demd sweep job, and
-// a second loop over the same dataset is answered from the database without simulating.
+// The one loop end to end on the real DEM (test preset) through the real demd: an emulator
+// built by demd jobs, a dataset made from it with a hidden term (rolling resistance) and
+// imported, `demctl loop` deciding on the emulator, a wave of DEM jobs at the decision's
+// points added to the stored emulator, and a confirmation on the DEM reusing stored runs.
 //
-// The test preset is a reduced-scale model (6 mm particles, short pours): this checks
-// the machinery (sweeps, reuse, determinism, report), not the physics; the statistics
-// of naming an effect are tested on the stand-in in tests/loop.
+// The test preset is a reduced-scale model (6 mm particles, short pours): this checks the
+// machinery (jobs, reuse, determinism, the grown emulator), not the physics; the statistics
+// of naming an effect are tested on known worlds in tests/loop.
 #include <nlohmann/json.hpp>
+
+#include <fstream>
 
 #include "test_support.hpp"
 
@@ -34,57 +36,71 @@ class LoopEndToEnd : public ::testing::Test {
                        dir_.file("err.txt"));
   }
 
+  json read_json(const std::string& name) {
+    std::ifstream in(dir_.file(name));
+    return json::parse(in);
+  }
+
   TempDir dir_;
   std::unique_ptr<DemdProcess> demd_;
   int port_ = 0;
 };
 
-constexpr const char* kDem = " --preset test --set adhesion_scaling=bond";
-constexpr const char* kLoop =
-    " --candidates rolling_resistance,wall_adhesion --base-levels 4 --max-simulations 60 --rounds 1 --quiet";
+constexpr const char* kStats = " --bootstrap 19 --bootstrap-refine 0 --power-datasets 0 --quiet";
 
 TEST_F(LoopEndToEnd, HiddenRollingResistanceThroughTheServer) {
   ASSERT_NE(port_, 0);
-  const auto synth = demctl(std::string("synth --out d.csv --truth t.json --moisture 4,8,12,16,20") +
-                            " --observables repose_angle_deg,porosity --replicates 2 --seed 3" +
-                            " --term rolling_friction=0.3 --option rolling_model=epsd --import hidden" + kDem);
+  // A longer pour and settle than the preset's, so that most test-preset heaps are
+  // measurements; a cohesive heap that does not settle in time is a failed run (missing
+  // data), which the emulator leaves out.
+  const auto built = demctl("emulator build tiny --preset test --inputs adhesion_force,rolling_friction "
+                            "--experiments repose --points 8 --base-line 3 --seeds 1,2 --poll 1 "
+                            "--set sim_time=3 --set settle_time_max=1.5");
+  ASSERT_EQ(built.code, 0) << built.err;
+  EXPECT_NE(built.err.find(" of 22 runs succeeded"), std::string::npos) << built.err;
+  const auto synth = demctl("synth --emulator tiny --out d.csv --truth t.json --moisture 4,8,12,16,20"
+                            " --observables repose_angle_deg,porosity --replicates 2 --seed 3"
+                            " --term rolling_friction=0.3 --import hidden");
   ASSERT_EQ(synth.code, 0) << synth.err;
   // The dataset declares nothing; the truth file alone names the term.
-  const std::string data = read_all(dir_.file("d.csv"));
-  EXPECT_EQ(data.find("rolling"), std::string::npos);
+  EXPECT_EQ(read_all(dir_.file("d.csv")).find("rolling"), std::string::npos);
   EXPECT_NE(read_all(dir_.file("t.json")).find("rolling_friction"), std::string::npos);
 
-  const auto first = demctl(std::string("loop hidden --json r1.json") + kDem + kLoop);
-  ASSERT_EQ(first.code, 0) << first.err;
-  const json r1 = json::parse(read_all(dir_.file("r1.json")));
-  const int sims = r1["cost"]["simulations"].get<int>();
-  EXPECT_GT(sims, 0);
-  EXPECT_LE(sims, 60);
-  EXPECT_GT(r1["cost"]["by_experiment"].size(), 0u);
-  const std::string verdict = r1["verdict"].get<std::string>();
-  EXPECT_TRUE(verdict == "explained" || verdict == "partly_explained" || verdict == "unexplained" ||
-              verdict == "base_sufficient")
-      << verdict;
-  EXPECT_EQ(r1["predicted"].get<int>(), 10);
-  for (const auto& p : r1["base"]["fitted"]) EXPECT_TRUE(p["predicted"].is_number()) << p.dump();
-  EXPECT_EQ(r1["reproduction"]["simulator"]["preset"], "test");
-  EXPECT_EQ(r1["reproduction"]["options"]["fixed_options"]["adhesion_scaling"], "bond");
+  // The same decision twice on the same emulator: the loop is deterministic.
+  ASSERT_EQ(demctl(std::string("loop hidden --emulator tiny --json r1.json") + kStats).code, 0);
+  ASSERT_EQ(demctl(std::string("loop hidden --emulator tiny --json r2.json") + kStats).code, 0);
+  const json r1 = read_json("r1.json"), r2 = read_json("r2.json");
+  EXPECT_EQ(r1["verdict"], r2["verdict"]);
+  EXPECT_EQ(r1["terms"].dump(), r2["terms"].dump());
+  EXPECT_EQ(r1["emulator"], "tiny");
+  EXPECT_FALSE(r1["verdict_reason"].get<std::string>().empty());
 
-  // Same dataset, same options: every run is in the database now, so nothing is simulated
-  // and the report's numbers are the same (the DEM is deterministic, the loop too).
-  const auto second = demctl(std::string("loop hidden --json r2.json") + kDem + kLoop);
-  ASSERT_EQ(second.code, 0) << second.err;
-  const json r2 = json::parse(read_all(dir_.file("r2.json")));
-  EXPECT_EQ(r2["cost"]["simulations"].get<int>(), 0);
-  EXPECT_EQ(r2["cost"]["reused"].get<int>(), sims + r1["cost"]["reused"].get<int>());
-  EXPECT_EQ(r2["verdict"], r1["verdict"]);
-  EXPECT_EQ(r2["base"]["fitted"].dump(), r1["base"]["fitted"].dump());
-  EXPECT_EQ(r2["final"]["held_out_errors"].dump(), r1["final"]["held_out_errors"].dump());
+  // A wave: DEM jobs at the decision's points, added to the stored emulator.
+  const auto waved = demctl(std::string("loop hidden --emulator tiny --waves 1 --wave-runs 4 --json w.json") + kStats);
+  ASSERT_EQ(waved.code, 0) << waved.err;
+  const json w = read_json("w.json");
+  const int added = w["waves"]["added_runs"].get<int>();
+  EXPECT_GT(added, 0) << w["waves"].dump();
+  EXPECT_LE(w["waves"]["runs"].get<int>(), 4);
+  ASSERT_EQ(demctl("emulator export tiny grown.json").code, 0);
+  const json grown = read_json("grown.json");
+  EXPECT_EQ(grown["format"], "dem-emulator/2");
+  int added_in_file = 0;
+  for (const auto& r : grown["runs"]) added_in_file += r["point"].get<int>() == 0 ? 1 : 0;
+  EXPECT_EQ(added_in_file, added);
+  // The wave's runs are ordinary jobs in the lab's database (a wave runs the decision's
+  // points as a confirmation does).
+  const auto jobs = demctl("--format json list --tag \"loop hidden on tiny / confirmation\" --limit 1000");
+  ASSERT_EQ(jobs.code, 0) << jobs.err;
+  EXPECT_GT(json::parse(jobs.out)["jobs"].size(), 0u) << jobs.out;
 
-  // The loop's runs are ordinary sweeps in the lab's database.
-  const auto sweeps = demctl("--format json list --tag \"loop hidden / base design\" --limit 1000");
-  ASSERT_EQ(sweeps.code, 0) << sweeps.err;
-  EXPECT_GT(json::parse(sweeps.out)["jobs"].size(), 0u);
+  // A confirmation on the DEM: its runs are jobs too, and those the wave ran are reused.
+  const auto confirmed =
+      demctl(std::string("loop hidden --emulator tiny --confirm --confirm-runs 4 --json c.json") + kStats);
+  ASSERT_EQ(confirmed.code, 0) << confirmed.err;
+  const json c = read_json("c.json");
+  EXPECT_LE(c["confirmation"]["runs"].get<int>(), 4);
+  EXPECT_GE(c["confirmation"]["new_runs"].get<int>() + c["confirmation"]["reused_runs"].get<int>(), 1);
 }
 
 }  // namespace

@@ -1,191 +1,123 @@
-// The whole loop on the analytic STAND-IN simulator (not DEM): datasets synthesised
-// with an undeclared effect, and the loop must find it, or say it cannot.
+// The one loop's driver (loop.hpp) on the analytic stand-in, as `demloop run` drives it:
+// an emulator built by running its design on the stand-in, the decision on it, waves that
+// add stand-in runs where it decides. The statistics themselves are pinned on known worlds
+// in test_emulator_loop*.cpp; here, that the driver puts them together.
+#include "dem/loop/cli.hpp"
 #include "dem/loop/loop.hpp"
-#include "dem/loop/report.hpp"
 #include "dem/loop/standin.hpp"
 #include "dem/loop/synth.hpp"
 
 #include <gtest/gtest.h>
 
-#include <cmath>
+using namespace dem;
+using namespace dem::loop;
 
-namespace dem::loop {
 namespace {
 
-constexpr int kBudget = 300;  // issue 5: a full loop on five moisture levels
-
-struct Outcome {
-  LoopReport report;
-  Dataset dataset;
-  nlohmann::json truth;
-};
-
-Outcome synth_and_run(SynthSpec spec) {
-  StandinSimulator truth_sim;
-  auto syn = synthesize(spec, truth_sim);
-  EXPECT_TRUE(syn.ok()) << (syn.ok() ? "" : syn.error().to_string());
-  StandinSimulator sim;  // a fresh one: the loop's cost is its own
-  auto rep = run_loop(syn->dataset, sim, LoopOptions{});
-  EXPECT_TRUE(rep.ok()) << (rep.ok() ? "" : rep.error().to_string());
-  EXPECT_LE(rep->simulations, kBudget);
-  EXPECT_EQ(sim.cost().simulations, rep->simulations);
-  return {*rep, syn->dataset, syn->truth};
+EmulatorData standin_design(int points) {
+  EmulatorData d;
+  d.name = "standin";
+  d.preset = "standin";
+  d.physics_version = "standin";
+  d.points = points;
+  d.base_line = 6;
+  d.seeds = {1, 2};
+  d.experiments = {Experiment::kRepose, Experiment::kShortFeeder};
+  d.inputs = *emulator_inputs({"adhesion_force", "rolling_friction", "friction_pp", "rps"});
+  return d;
 }
 
-double param(const ModelFit& f, const std::string& name) {
-  for (const auto& p : f.parameters)
-    if (p.name == name) return p.value;
-  return kNan;
+const EmulatorData& standin_emulator() {
+  static const EmulatorData d = [] {
+    StandinSimulator sim;
+    auto built = build_emulator(standin_design(40), sim);
+    EXPECT_TRUE(built.ok()) << built.error().to_string();
+    return *built;
+  }();
+  return d;
 }
 
-TEST(Loop, HiddenRollingResistanceIsNamedAndRecovered) {
+Dataset standin_dataset(double mu_r, std::uint64_t seed) {
   SynthSpec spec;
-  spec.seed = 5;
-  spec.terms = {{"rolling_friction", {}, {0.1}}};
-  spec.options = {{"rolling_model", "epsd"}};
-  auto o = synth_and_run(spec);
-  const auto& r = o.report;
-  ASSERT_EQ(r.added_terms.size(), 1u) << report_text(r);
-  EXPECT_EQ(r.added_terms[0].rfind("rolling_resistance", 0), 0u) << r.added_terms[0];
-  // Constant or linear in moisture (both fit a constant truth): its value, or its mean.
-  double mu_r = param(r.final_model, "rolling_friction");
-  if (!std::isfinite(mu_r)) {
-    double sum = 0;
-    int n = 0;
-    for (const auto& p : r.final_model.parameters)
-      if (p.name.rfind("rolling_friction@", 0) == 0) sum += p.value, ++n;
-    mu_r = n ? sum / n : kNan;
+  spec.observables = {"repose_angle_deg", "porosity", "alpha_short"};
+  spec.replicates = 2;
+  spec.seed = seed;
+  if (mu_r > 0) {
+    spec.terms.push_back({"rolling_friction", {}, {mu_r}});
+    spec.options["rolling_model"] = "epsd";
   }
-  EXPECT_NEAR(mu_r, 0.1, 0.025) << report_text(r);
-  EXPECT_LE(r.final_model.held_out_errors.overall.z_rms, 0.5 * r.base.held_out_errors.overall.z_rms);
-  EXPECT_EQ(r.verdict, "explained");
-}
-
-TEST(Loop, HiddenMoistureDependentLiquidBridgesAreNamed) {
-  SynthSpec spec;
-  spec.seed = 7;
-  spec.terms = {{"liquid_bridge_volume", {4, 20}, {0, 1e-15}}};
-  auto o = synth_and_run(spec);
-  const auto& r = o.report;
-  ASSERT_FALSE(r.added_terms.empty()) << report_text(r);
-  EXPECT_EQ(r.added_terms[0].rfind("liquid_bridges", 0), 0u) << r.added_terms[0];
-  EXPECT_LT(r.final_model.held_out_errors.overall.z_rms, r.base.held_out_errors.overall.z_rms);
-  EXPECT_LT(r.final_model.fitted_errors.overall.z_rms, r.base.fitted_errors.overall.z_rms);
-}
-
-TEST(Loop, NoHiddenEffectAddsNothing) {
-  for (std::uint64_t seed : {3u, 11u}) {
-    SynthSpec spec;
-    spec.seed = seed;
-    auto o = synth_and_run(spec);
-    EXPECT_TRUE(o.report.added_terms.empty()) << "seed " << seed << "\n" << report_text(o.report);
-    EXPECT_NE(o.report.verdict, "explained");
-  }
-}
-
-TEST(Loop, EffectOutsideTheCandidatesIsReportedUnexplained) {
-  // X ~ N^0.5 instead of X = alpha N: no model term bends the speed law.
-  SynthSpec spec;
-  spec.seed = 9;
-  spec.distortions = {{"feed_rate_g_s", "speed_power", 0.5}};
-  auto o = synth_and_run(spec);
-  const auto& r = o.report;
-  EXPECT_TRUE(r.added_terms.empty()) << report_text(r);
-  EXPECT_EQ(r.verdict, "unexplained");
-  EXPECT_NE(r.conclusion.find("unexplained"), std::string::npos);
-  bool speed = false;
-  for (const auto& t : r.rounds.front().diagnosis.trends) speed |= t.against == "speed" && t.significant;
-  EXPECT_TRUE(speed) << report_text(r);
-}
-
-TEST(Loop, TruthIsNotInTheDataset) {
-  SynthSpec spec;
-  spec.terms = {{"rolling_friction", {}, {0.1}}};
   StandinSimulator sim;
-  auto syn = synthesize(spec, sim);
-  ASSERT_TRUE(syn.ok());
-  const std::string csv = write_dataset_csv(syn->dataset);
-  EXPECT_EQ(csv.find("rolling"), std::string::npos);
-  EXPECT_NE(syn->truth.dump().find("rolling_friction"), std::string::npos);
-  auto back = parse_dataset_csv(csv);
-  ASSERT_TRUE(back.ok()) << back.error().to_string();
-  EXPECT_EQ(back->rows.size(), syn->dataset.rows.size());
+  auto made = synthesize(spec, sim);
+  EXPECT_TRUE(made.ok()) << made.error().to_string();
+  return made->dataset;
 }
 
-// `--measure-adhesion`: one adhesion_force_n row a level, the true adhesion read through the
-// coarse-graining law, appended after the other rows, whose values do not change.
-TEST(Loop, SynthMeasuresTheGrainsAdhesionThroughTheCoarseGrainingLaw) {
-  SynthSpec spec;
-  spec.noise_scale = 0;  // exact values, to check the law
-  StandinSimulator sim;
-  auto plain = synthesize(spec, sim);
-  ASSERT_TRUE(plain.ok());
-  spec.adhesion_exponent = 2.5;
-  spec.adhesion_noise = 1e-9;
-  spec.adhesion_log10_factor = 2 * 1.82, spec.log10_coarse_grain_ratio = 1.82;
-  auto with = synthesize(spec, sim);
-  ASSERT_TRUE(with.ok()) << with.error().to_string();
-  ASSERT_EQ(with->dataset.rows.size(), plain->dataset.rows.size() + spec.moisture_pct.size());
-  for (size_t i = 0; i < plain->dataset.rows.size(); ++i)
-    EXPECT_EQ(with->dataset.rows[i].value, plain->dataset.rows[i].value);
-  const auto& first = with->dataset.rows[plain->dataset.rows.size()];
-  EXPECT_EQ(first.observable, "adhesion_force_n");
-  EXPECT_EQ(first.moisture_pct, 4);
-  // At 4 % the truth is 2e-8 N on the model's input: the grains' force 2e-8 x 10^(3.64 - 2.5 x 1.82).
-  EXPECT_NEAR(first.value, 2e-8 * std::pow(10.0, 3.64 - 2.5 * 1.82), 1e-6 * first.value);
-  EXPECT_TRUE(with->truth.contains("adhesion_link"));
-  EXPECT_EQ(with->truth["spec"]["adhesion_exponent"].get<double>(), 2.5);
-}
-
-TEST(Loop, ReproducibleAndReported) {
-  SynthSpec spec;
-  spec.seed = 5;
-  spec.terms = {{"rolling_friction", {}, {0.1}}};
-  auto a = synth_and_run(spec), b = synth_and_run(spec);
-  EXPECT_EQ(a.report.simulations, b.report.simulations);
-  EXPECT_DOUBLE_EQ(a.report.final_model.chi2, b.report.final_model.chi2);
-  const auto j = report_json(a.report);
-  EXPECT_TRUE(j["standin"].get<bool>());
-  EXPECT_EQ(j["cost"]["simulations"].get<int>(), a.report.simulations);
-  EXPECT_FALSE(j["rounds"][0]["candidates"].empty());
-  EXPECT_EQ(j["rounds"][0]["candidates"].size(), 10u);  // five candidates, two forms
-  const std::string html = report_html(a.report, a.dataset);
-  EXPECT_NE(html.find("<svg"), std::string::npos);
-  EXPECT_EQ(html.find("<script"), std::string::npos);
-  EXPECT_NE(html.find("STAND-IN"), std::string::npos);
-  EXPECT_NE(report_text(a.report).find("STAND-IN"), std::string::npos);
-}
-
-TEST(Loop, ReferenceDatasetRunsWithinBudget) {
-  auto ds = load_dataset(std::string(DEM_REPO_DIR) + "/data/reference/potato_starch.csv");
-  ASSERT_TRUE(ds.ok()) << ds.error().to_string();
-  StandinSimulator sim;
-  auto r = run_loop(*ds, sim);
-  ASSERT_TRUE(r.ok()) << r.error().to_string();
-  EXPECT_LE(r->simulations, kBudget);
-  EXPECT_EQ(r->not_predicted.size(), 2u);  // internal_friction_deg rows
-  EXPECT_EQ(r->predicted, 5);  // the two porosities are 1 - rho_b/rho_p of the bulk densities: counted once
-  EXPECT_TRUE(r->added_terms.empty()) << report_text(*r);  // seven points cannot carry a term
-}
-
-TEST(Standin, ShapesHaveThePhysicalSigns) {
-  auto at = [](Experiment e, ParamMap p) {
-    SimPoint pt;
-    pt.experiment = e;
-    pt.params = std::move(p);
-    return *StandinSimulator::response(pt);
-  };
-  auto lo = at(Experiment::kRepose, {{"adhesion_force", 1e-8}}), hi = at(Experiment::kRepose, {{"adhesion_force", 1.5e-6}});
-  EXPECT_LT(lo["repose_angle_deg"], 36);
-  EXPECT_GT(hi["repose_angle_deg"], 60);
-  EXPECT_GT(hi["porosity"], lo["porosity"]);
-  auto s = at(Experiment::kShortFeeder, {{"adhesion_force", 1e-7}}), l = at(Experiment::kLongFeeder, {{"adhesion_force", 1e-7}});
-  EXPECT_LT(l["alpha_long"], s["alpha_short"]);
-  auto s2 = at(Experiment::kShortFeeder, {{"adhesion_force", 1e-6}});
-  EXPECT_LT(s2["alpha_short"], 0.5 * s["alpha_short"]);
-  auto r = at(Experiment::kRepose, {{"adhesion_force", 1e-8}, {"rolling_friction", 0.1}});
-  EXPECT_GT(r["repose_angle_deg"], lo["repose_angle_deg"] + 5);
+EmulatorLoopOptions quick_options() {
+  EmulatorLoopOptions o;
+  o.bootstrap = 99;
+  o.bootstrap_refine = 0;
+  o.power_datasets = 0;
+  return o;
 }
 
 }  // namespace
-}  // namespace dem::loop
+
+TEST(OneLoop, BuildsAnEmulatorOfAnyQuickSimulatorFromItsDesign) {
+  const EmulatorData& d = standin_emulator();
+  // (40 + 6 base line) points x 2 seeds, per experiment; every run answered.
+  EXPECT_EQ(d.runs.size(), 2u * 46 * 2);
+  for (const auto& r : d.runs) {
+    EXPECT_EQ(r.state, "succeeded");
+    EXPECT_EQ(r.observables.count(r.experiment == Experiment::kRepose ? "repose_angle_deg" : "alpha_short"), 1u);
+  }
+  EXPECT_TRUE(check_emulator(d).ok());
+}
+
+TEST(OneLoop, NamesAHiddenRollingResistanceOnTheStandin) {
+  const Dataset ds = standin_dataset(0.15, 7);
+  LoopFlags flags;
+  auto run = run_loop(ds, standin_emulator(), nullptr, quick_options(), flags, "test");
+  ASSERT_TRUE(run.ok()) << run.error().to_string();
+  EXPECT_EQ(run->report.final_model.term, "rolling_friction") << run->report.text();
+  EXPECT_EQ(run->report.verdict, "term_added") << run->report.text();
+  EXPECT_NE(run->text().find("Verdict:"), std::string::npos);
+  EXPECT_EQ(run->to_json()["verdict"], "term_added");
+}
+
+TEST(OneLoop, WavesAndAConfirmationNeedTheSimulatorAndAddItsRuns) {
+  const Dataset ds = standin_dataset(0.15, 8);
+  LoopFlags flags;
+  flags.waves = 1;
+  auto refused = run_loop(ds, standin_emulator(), nullptr, quick_options(), flags, "test");
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.error().field, "--waves");
+
+  flags.wave_runs = 6;
+  flags.confirm = true;
+  flags.confirm_runs = 4;
+  StandinSimulator sim;
+  auto run = run_loop(ds, standin_emulator(), &sim, quick_options(), flags, "test");
+  ASSERT_TRUE(run.ok()) << run.error().to_string();
+  ASSERT_TRUE(run->waves.has_value());
+  EXPECT_GT(run->added_runs, 0);
+  EXPECT_LE(run->waves->runs, 6);
+  EXPECT_EQ(run->emulator.runs.size(), standin_emulator().runs.size() + static_cast<size_t>(run->added_runs));
+  ASSERT_TRUE(run->confirmation.has_value());
+  EXPECT_LE(run->confirmation->runs, 4);
+  EXPECT_EQ(run->to_json()["confirmation"]["new_runs"].get<int>(), run->confirmation_cost.simulations);
+  EXPECT_NE(run->text().find("Waves"), std::string::npos);
+}
+
+TEST(OneLoop, FlagsAreCheckedByName) {
+  LoopFlags flags;
+  flags.discrepancy = {"repose_angle_deg=-1"};
+  auto bad = loop_options_from_flags(flags);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.error().field, "--discrepancy");
+  flags.discrepancy = {"repose_angle_deg=0.5"};
+  flags.candidates = "rolling_resistance,liquid_bridges";  // the lab's names for the inputs
+  auto ok = loop_options_from_flags(flags);
+  ASSERT_TRUE(ok.ok());
+  EXPECT_EQ(ok->discrepancy_sd.at("repose_angle_deg"), 0.5);
+  EXPECT_EQ(ok->candidates, (std::vector<std::string>{"rolling_friction", "liquid_bridge_volume"}));
+}

@@ -2,7 +2,7 @@
 // Command-line flags of the loop, shared by demloop (stand-in simulator, offline) and
 // demctl (the DEM through the server), so both spell `synth` and `loop` the same way.
 #include "dem/loop/dataset.hpp"
-#include "dem/loop/loop.hpp"
+#include "dem/loop/emulator_loop.hpp"
 #include "dem/loop/synth.hpp"
 
 #include <CLI/CLI.hpp>
@@ -28,18 +28,25 @@ Result<SynthSpec> synth_spec_from_flags(const SynthFlags& flags);
 Status write_synth_outputs(SynthResult& result, const SynthFlags& flags, const std::string& command,
                            const std::string& code_version);
 
-// `run` / `loop`: budget, candidates and report files.
-struct RunFlags {
-  std::string json, html, text, candidates;
-  int max_simulations = 300, rounds = 2, base_levels = 0;
+// `loop` (demctl) / `run` (demloop): the one loop's flags, on an emulator of the
+// simulator (loop_run.hpp): its statistics, waves, confirmation and report files.
+struct LoopFlags {
+  std::string json, text, candidates;
   bool quiet = false;
+  int bootstrap = 199;          // null datasets of the likelihood-ratio test
+  int bootstrap_refine = 999;   // the null grows to this where p falls within 0.01..0.1
+  int power_datasets = 200;     // simulated datasets per power and self-check estimate
+  std::vector<std::string> discrepancy;  // OBSERVABLE=SD: a stated model discrepancy
+  int waves = 0;                // waves of simulator runs at the decision's points
+  int wave_runs = 30;           // simulator runs a wave at most
+  int run_budget = 60;          // simulator runs of all waves at most
+  bool confirm = false;         // the chosen model and the base on the simulator, emulator vs it
+  int confirm_runs = 30;        // at most this many runs for it
 };
-void add_run_flags(CLI::App& app, RunFlags& flags);
-// Options from the flags; --candidates NAME,... keeps only those (unknown name: error).
-Result<LoopOptions> loop_options_from_flags(const RunFlags& flags);
-// The terminal report (unless quiet) and the files asked for.
-Status write_loop_outputs(LoopReport& report, const Dataset& dataset, const RunFlags& flags,
-                          const std::string& command, const std::string& code_version);
+void add_loop_flags(CLI::App& app, LoopFlags& flags);
+// The loop's options from the flags: --candidates NAME,... (the emulator's inputs, or the
+// lab's names for them) and --discrepancy OBSERVABLE=SD checked, naming the bad item.
+Result<EmulatorLoopOptions> loop_options_from_flags(const LoopFlags& flags);
 
 // "4,8,12" -> numbers; "m1:v1,m2:v2" or "v" -> a moisture profile. Throw
 // CLI::ValidationError naming the bad item.

@@ -38,10 +38,11 @@ struct EmulatorInput {
   double from_unit(double unit) const;
 };
 
-// The inputs of the committed emulator: adhesion (log, 1e-8..3e-5 N at the reference
-// diameter: Bond numbers 0..1.1), EPSD rolling resistance 0..0.4, wall adhesion with its
-// own value (log, same range), particle-particle friction 0.2..0.8, and the feeders'
-// speed over the lab's 0.4..0.82 rev/s.
+// The inputs an emulator may vary: adhesion (log, 1e-8..2e-6 N of the real grains), EPSD
+// rolling resistance 0..0.4, wall adhesion with its own value (log, same range),
+// particle-particle friction 0.2..0.8, lognormal size spread 0..0.2, liquid-bridge volume
+// 0..2e-15 m^3, and the feeders' speed over the lab's 0.4..0.82 rev/s. Each emulator file
+// names its own (the shipped one: all but size spread and liquid bridges).
 std::vector<EmulatorInput> default_emulator_inputs();
 // The base model's value of an input it does not fit (the seed's model): friction_pp
 // 0.36, rps 0.8, every other input 0 (rolling resistance, size spread; for wall adhesion
