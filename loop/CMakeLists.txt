@@ -23,3 +23,8 @@ target_link_libraries(demloop PRIVATE dem_loop CLI11::CLI11 dem_code_version)
 # benchmark, not a unit test: its figures are in bench/RESULTS.md).
 add_executable(loop_heldout_null ${CMAKE_SOURCE_DIR}/bench/loop_heldout_null.cpp)
 target_link_libraries(loop_heldout_null PRIVATE dem_loop CLI11::CLI11)
+
+# What a physics change costs with the old emulator as the new one's prior mean
+# (bench/emulator_prior_sample.cpp; a benchmark: its figures are in bench/RESULTS.md).
+add_executable(emulator_prior_sample ${CMAKE_SOURCE_DIR}/bench/emulator_prior_sample.cpp)
+target_link_libraries(emulator_prior_sample PRIVATE dem_loop CLI11::CLI11)

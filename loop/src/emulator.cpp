@@ -100,6 +100,7 @@ ObservableEmulator::Prediction ObservableEmulator::predict(const ParamMap& param
     if (!(u(k) >= -1e-9 && u(k) <= 1 + 1e-9)) p.extrapolated = true;
   }
   gp.mean_and_variance(u, p.mean, p.latent_var);
+  if (prior) p.mean += prior->predict(params).mean;
   const double sd = noise.sd_at(u.cwiseMax(0.0).cwiseMin(1.0));
   p.sim_var = sd * sd;
   return p;
@@ -117,7 +118,7 @@ const ObservableEmulator* Emulator::find(Experiment e, const std::string& observ
   return nullptr;
 }
 
-Result<Emulator> Emulator::fit(const EmulatorData& data) {
+Result<Emulator> Emulator::fit(const EmulatorData& data, const Emulator* prior) {
   if (auto o = check_emulator(data); !o.ok()) return o.error();
   Emulator em;
   em.data_ = data;
@@ -146,6 +147,8 @@ Result<Emulator> Emulator::fit(const EmulatorData& data) {
       oe.experiment = e;
       oe.observable = name;
       oe.inputs = inputs;
+      if (prior != nullptr)
+        if (const ObservableEmulator* before = prior->find(e, name)) oe.prior = std::make_shared<ObservableEmulator>(*before);
       const int n = static_cast<int>(by_point.size());
       const std::string which = std::string(experiment_name(e)) + " " + name + ": ";
       if (n < d + 2) {
@@ -167,6 +170,7 @@ Result<Emulator> Emulator::fit(const EmulatorData& data) {
         for (double v : vals) mean += v;
         mean /= static_cast<double>(vals.size());
         y(i) = mean;
+        if (oe.prior) y(i) -= oe.prior->predict(where[point]).mean;  // the new physics' difference
         reps(i) = static_cast<double>(vals.size());
         oe.runs += static_cast<int>(vals.size());
         oe.replicates_max = std::max(oe.replicates_max, static_cast<int>(vals.size()));

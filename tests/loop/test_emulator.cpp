@@ -128,6 +128,47 @@ EmulatorData simulated(int points, int replicates, std::uint64_t rng_seed, doubl
   return d;
 }
 
+// A physics change carried by a sample (Kennedy & O'Hagan 2000, the scale fixed at 1): the
+// old emulator, of 30 points, is the prior mean; 8 points under the new physics (the
+// truth + 1.5 + 1.5 u0, a change smaller than the response) teach it the difference. Scored
+// against the new truth on a grid, it beats an emulator of the same 8 points alone, and the
+// old one as it was.
+TEST(Emulator, AnOldEmulatorAsPriorMeanCarriesASmallPhysicsChangeFromASample) {
+  auto old_em = Emulator::fit(simulated(30, 2, 5));
+  ASSERT_TRUE(old_em.ok());
+  EmulatorData sample = simulated(8, 2, 11);
+  for (auto& r : sample.runs) {
+    const double u0 = (std::log10(r.params["adhesion_force"]) + 8) / (std::log10(2e-6) + 8);
+    r.observables["repose_angle_deg"] += 1.5 + 1.5 * u0;
+  }
+  auto with_prior = Emulator::fit(sample, &*old_em);
+  auto alone = Emulator::fit(sample);
+  ASSERT_TRUE(with_prior.ok() && alone.ok());
+  const auto* carried = with_prior->find(Experiment::kRepose, "repose_angle_deg");
+  const auto* fresh = alone->find(Experiment::kRepose, "repose_angle_deg");
+  const auto* before = old_em->find(Experiment::kRepose, "repose_angle_deg");
+  ASSERT_TRUE(carried && fresh && before);
+  ASSERT_NE(carried->prior, nullptr);
+  EXPECT_EQ(fresh->prior, nullptr);
+  double se_carried = 0, se_fresh = 0, se_before = 0;
+  int n = 0;
+  for (int i = 0; i <= 10; ++i)
+    for (int j = 0; j <= 10; ++j) {
+      const double u0 = i / 10.0, u1 = j / 10.0;
+      const ParamMap at = {{"adhesion_force", std::pow(10.0, -8 + u0 * (std::log10(2e-6) + 8))},
+                           {"rolling_friction", 0.4 * u1}};
+      const double want = truth(u0, u1) + 1.5 + 1.5 * u0;
+      se_carried += std::pow(carried->predict(at).mean - want, 2);
+      se_fresh += std::pow(fresh->predict(at).mean - want, 2);
+      se_before += std::pow(before->predict(at).mean - want, 2);
+      ++n;
+    }
+  const double carried_rms = std::sqrt(se_carried / n), fresh_rms = std::sqrt(se_fresh / n),
+               before_rms = std::sqrt(se_before / n);
+  EXPECT_LT(carried_rms, 0.8 * fresh_rms) << carried_rms << " against " << fresh_rms << ", old " << before_rms;
+  EXPECT_LT(carried_rms, 0.6 * before_rms) << carried_rms << " against the old one's " << before_rms;
+}
+
 // With a base line, the error table also scores the base model's slice alone (its points
 // counted, their LOO error, z and mean residual); a design without one has none.
 TEST(Emulator, TheErrorTableScoresTheBaseLineOnItsOwn) {

@@ -17,6 +17,7 @@
 
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <optional>
 #include <set>
 #include <string>
@@ -55,6 +56,13 @@ struct ObservableEmulator {
   int line_points = 0;
   double line_loo_rmse = kNan, line_loo_rmse_in_sim_sd = kNan, line_loo_z_rms = kNan, line_loo_bias = kNan;
 
+  // A physics change carried from an earlier emulator (Kennedy & O'Hagan 2000, with the
+  // scale fixed at 1): the old emulator's mean is this one's prior mean and the GP fits only
+  // the difference the new physics makes, so a sample of re-runs can stand for a rebuild.
+  // The old mean is taken as known: its own error is in the difference the GP fits. Null:
+  // none (the GP fits the runs themselves).
+  std::shared_ptr<const ObservableEmulator> prior;
+
   Eigen::VectorXd unit(const ParamMap& params) const;  // inputs -> unit cube (clamped)
   struct Prediction {
     double mean = kNan, latent_var = kNan, sim_var = kNan;  // sim_var: one run's noise
@@ -69,7 +77,10 @@ struct ObservableEmulator {
 class Emulator {
  public:
   // Fits every (experiment, observable) with enough succeeded points (>= inputs + 2).
-  static Result<Emulator> fit(const EmulatorData& data);
+  // With a prior (an emulator of the physics before a change), each (experiment,
+  // observable) the prior has takes its mean as the prior mean, so that `data` need only
+  // hold a sample of runs under the new physics.
+  static Result<Emulator> fit(const EmulatorData& data, const Emulator* prior = nullptr);
   const EmulatorData& data() const { return data_; }
   const std::vector<ObservableEmulator>& observables() const { return obs_; }
   // The observables with runs but no emulator, each "experiment observable: why" (too few
