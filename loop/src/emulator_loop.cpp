@@ -18,6 +18,7 @@ namespace dem::loop {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kImplausible = 3.0;  // the history match's cut-off on max |z|
 constexpr double kProfile95 = 3.84;  // chi-square(1) 95 % point: the profile interval
 constexpr int kCoarse = 9;           // grid points before the golden-section refinement
 constexpr int kGolden = 14;
@@ -585,6 +586,15 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     return out;
   };
 
+  // A model's largest |z| over the rows at a fit: above kImplausible, ruled out.
+  auto implausibility = [&](const Term& t, const Fit& f) {
+    const auto mu = prob.means(t, f), sd = prob.sds(t, f);
+    double worst = 0;
+    for (size_t i = 0; i < rows.size(); ++i)
+      if (std::isfinite(mu[i]) && sd[i] > 0) worst = std::max(worst, std::abs(y[i] - mu[i]) / sd[i]);
+    return worst;
+  };
+
   // Every model fitted to one dataset (the data, or one drawn from a model): the base, each
   // candidate's constant and, where testable, its own moisture law, each scored on the
   // rows' joint covariance. A candidate's statistic is the larger of its two LRs against
@@ -689,11 +699,22 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
     // from the optimum to the first point above 3.84 on each side, interpolated linearly.
     constexpr int kProfile = 25;
     std::vector<std::pair<double, double>> prof = {{s.value, 0.0}};
+    // History matching on the same grid (Vernon et al. 2010): at each term value, the
+    // adhesions best for it, and the largest |residual| / sqrt(u^2 + emulator + discrepancy
+    // variance) over the rows; values above 3 are ruled out (Pukelsheim's three-sigma rule).
+    s.implausibility = implausibility(terms[c], fit_c);
+    int plausible = 0;
     for (int k = 0; k < kProfile; ++k) {
       const double x = terms[c].lo + (terms[c].hi - terms[c].lo) * k / (kProfile - 1);
-      if (x != s.value)
-        prof.push_back({x, std::max(0.0, 2 * (prob.joint(terms[c], prob.fit_at(terms[c], x, y), y).nll - j_c))});
+      const Fit fx = x == s.value ? fit_c : prob.fit_at(terms[c], x, y);
+      if (x != s.value) prof.push_back({x, std::max(0.0, 2 * (prob.joint(terms[c], fx, y).nll - j_c))});
+      if (implausibility(terms[c], fx) <= kImplausible) {
+        ++plausible;
+        if (!(x >= s.plausible_lo)) s.plausible_lo = x;
+        s.plausible_hi = x;
+      }
     }
+    s.plausible_share = static_cast<double>(plausible) / kProfile;
     std::sort(prof.begin(), prof.end());
     const size_t at = static_cast<size_t>(
         std::find_if(prof.begin(), prof.end(), [&](const auto& q) { return q.first == s.value; }) - prof.begin());
@@ -726,7 +747,9 @@ Result<EmulatorLoopReport> run_emulator_loop(const Dataset& ds, const Emulator& 
       s.law_hi_value = lf.phi_hi;
     }
     rep.terms.push_back(s);
+    rep.candidate_fits.push_back(describe(terms[c], fit_c, "base + " + terms[c].param));
   }
+  rep.base_implausibility = implausibility(base_term, base);
 
   // A dataset drawn from a model: its means plus the joint covariance's factor times N(0, 1).
   auto draw = [&](const std::vector<double>& mu, const Eigen::MatrixXd& factor, std::uint64_t stream) {
@@ -1133,6 +1156,8 @@ nlohmann::json EmulatorLoopReport::to_json() const {
                        {"note", t.note}, {"partial", t.partial}, {"law_tested", t.law_tested}, {"law_added", t.law_added},
                        {"law_lo_value", num(t.law_lo_value)}, {"law_hi_value", num(t.law_hi_value)},
                        {"law_lr", num(t.law_lr)}, {"law_p", num(t.law_p)},
+                       {"implausibility", num(t.implausibility)}, {"plausible_share", num(t.plausible_share)},
+                       {"plausible_lo", num(t.plausible_lo)}, {"plausible_hi", num(t.plausible_hi)},
                        {"heldout", {{"rows", t.heldout.rows}, {"lpd", num(t.heldout.lpd)}, {"z_rms", num(t.heldout.z_rms)}}}});
   auto held_j = [&](const HeldOut& h) { return json{{"rows", h.rows}, {"lpd", num(h.lpd)}, {"z_rms", num(h.z_rms)}}; };
   json cross_j = json::array();
@@ -1147,7 +1172,7 @@ nlohmann::json EmulatorLoopReport::to_json() const {
           {"verdict_reason", verdict_reason}, {"provenance", provenance},
           {"heldout_base", held_j(base_heldout)}, {"heldout_final", held_j(final_heldout)},
           {"cross_prediction", cross_j}, {"verdict", verdict},       {"conclusion", conclusion},
-          {"wall_s", wall_s}};
+          {"base_implausibility", num(base_implausibility)}, {"wall_s", wall_s}};
 }
 
 std::string EmulatorLoopReport::text() const {
@@ -1184,6 +1209,15 @@ std::string EmulatorLoopReport::text() const {
         << fmt(t.lo, 3) << " .. " << fmt(t.hi, 3) << "\n";
     for (const auto& r : t.suggested_rows) s << "    a row that would raise its power most: " << r << "\n";
   }
+  if (!terms.empty()) {
+    s << "  history match (largest |z| over the rows, 3 rules a model out): base " << fmt(base_implausibility, 3);
+    for (const auto& t : terms)
+      s << "; " << t.term << " " << fmt(t.implausibility, 3) << " at its fit, plausible "
+        << (t.plausible_share > 0 ? fmt(t.plausible_lo, 3) + " .. " + fmt(t.plausible_hi, 3) + " (" +
+                                        fmt(100 * t.plausible_share, 2) + " % of its range)"
+                                  : std::string("nowhere"));
+    s << "\n";
+  }
   if (std::isfinite(p_family))
     s << "  family: max LR " << fmt(max_lr) << ", bootstrap p " << fmt(p_family, 3) << " +- " << fmt(p_family_mc_se, 2)
       << " (" << bootstrap_used << " null datasets), critical LR " << fmt(critical_lr) << "\n"
@@ -1210,14 +1244,18 @@ std::string EmulatorLoopReport::text() const {
 }
 
 Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& rep, const Emulator& em, const Dataset& ds,
-                                          Simulator& sim, std::vector<std::uint64_t> seeds, int max_runs) {
+                                          Simulator& sim, std::vector<std::uint64_t> seeds, int max_runs,
+                                          const std::vector<const EmulatorFit*>& also) {
   if (seeds.empty()) return invalid_argument("seeds", "at least one seed");
   if (max_runs < 1) return invalid_argument("max_runs", "at least one run");
   const auto& data = em.data();
   // The decision compares two models when a term was added: both must stand where the
   // emulator holds (an emulator biased at the base model's points makes a term look needed).
   std::vector<const EmulatorFit*> models = {&rep.final_model};
+  const size_t base_index = rep.final_model.term.empty() ? 0 : 1;
   if (!rep.final_model.term.empty()) models.push_back(&rep.base);
+  for (const EmulatorFit* fit : also)
+    if (fit != nullptr && fit->term != rep.final_model.term && !fit->term.empty()) models.push_back(fit);
   // The points: per model, (level, experiment, rps) the dataset measures, at its fitted adhesion.
   struct Want {
     int model, level;
@@ -1343,7 +1381,9 @@ Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& rep, const E
       auto it = (*res)[i].find(oe.observable);
       if (it == (*res)[i].end()) continue;
       ConfirmationPoint cp;
-      cp.model = wants[i].model == 0 ? "final" : "base";
+      cp.model = wants[i].model == 0                                   ? "final"
+                 : static_cast<size_t>(wants[i].model) == base_index ? "base"
+                                                                     : fit.label;
       cp.moisture_pct = fit.levels[static_cast<size_t>(wants[i].level)];
       cp.experiment = std::string(experiment_name(wants[i].e));
       cp.observable = oe.observable;
@@ -1371,7 +1411,7 @@ Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& rep, const E
   // and no observable is off to one side (its summed z, Bonferroni over observables): a
   // bias a few points share is what an emulator's extrapolation looks like.
   out.z_rms = nz[0] > 0 ? std::sqrt(z2[0] / nz[0]) : kNan;
-  if (models.size() > 1) out.base_z_rms = nz[1] > 0 ? std::sqrt(z2[1] / nz[1]) : kNan;
+  if (base_index > 0) out.base_z_rms = nz[base_index] > 0 ? std::sqrt(z2[base_index] / nz[base_index]) : kNan;
   out.consistent = nz[0] > 0;
   for (size_t k = 0; k < models.size(); ++k) {
     if (nz[k] == 0) continue;
@@ -1473,7 +1513,20 @@ Result<WavesReport> run_emulator_waves(const Dataset& ds, const EmulatorData& st
       break;
     }
     const std::uint64_t seed = w.first_seed + static_cast<std::uint64_t>(k - 1);
-    auto conf = confirm_on_simulator(*rep, *em, ds, sim, {seed}, std::min(w.runs_per_wave, left));
+    // The serious candidates: those the history match leaves a plausible value, each run
+    // at its best fit too, so that the emulator learns where every rival decision lies.
+    std::vector<const EmulatorFit*> rivals;
+    for (size_t c = 0; c < rep->terms.size() && c < rep->candidate_fits.size(); ++c) {
+      const TermScore& t = rep->terms[c];
+      if (t.term == rep->final_model.term) continue;
+      if (!(t.plausible_share > 0)) {
+        wave.ruled_out.push_back(t.term);
+        continue;
+      }
+      rivals.push_back(&rep->candidate_fits[c]);
+      wave.candidates_run.push_back(t.term);
+    }
+    auto conf = confirm_on_simulator(*rep, *em, ds, sim, {seed}, std::min(w.runs_per_wave, left), rivals);
     if (!conf.ok()) return conf.error();
     wave.runs = conf->runs;
     wave.z_rms = conf->z_rms;
@@ -1516,7 +1569,8 @@ nlohmann::json WavesReport::to_json() const {
     ws.push_back({{"wave", w.index}, {"verdict", w.verdict}, {"verdict_reason", w.verdict_reason}, {"term", w.term},
                   {"emulator_points", w.emulator_points}, {"max_sd_over_u", num(w.max_sd_ratio)}, {"runs", w.runs},
                   {"dem_vs_emulator_z_rms", num(w.z_rms)}, {"dem_vs_emulator_base_z_rms", num(w.base_z_rms)},
-                  {"consistent", w.consistent}, {"disagreements", w.disagreements}});
+                  {"consistent", w.consistent}, {"disagreements", w.disagreements},
+                  {"candidates_run", w.candidates_run}, {"ruled_out", w.ruled_out}});
   return {{"waves", ws}, {"stop_reason", stop_reason}, {"runs", runs}, {"added_runs", added_runs}, {"notes", notes}};
 }
 
@@ -1533,6 +1587,16 @@ std::string WavesReport::text() const {
                                    .c_str()
                              : "-");
     s << buf;
+  }
+  for (const auto& w : waves) {
+    if (w.runs == 0) continue;
+    auto list = [](const std::vector<std::string>& v) {
+      std::string t;
+      for (const auto& x : v) t += (t.empty() ? "" : ", ") + x;
+      return t.empty() ? std::string("none") : t;
+    };
+    s << "  wave " << w.index << ": also ran the rival candidates " << list(w.candidates_run)
+      << "; ruled out by the history match (no value with max |z| <= 3): " << list(w.ruled_out) << "\n";
   }
   s << "  stopped: " << stop_reason << " (" << runs << " DEM runs, " << added_runs << " added to the emulator)\n";
   for (const auto& n : notes) s << "  " << n << "\n";

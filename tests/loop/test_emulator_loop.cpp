@@ -454,6 +454,35 @@ TEST(EmulatorLoop, WavesGrowTheEmulatorWhereItDecides) {
   EXPECT_TRUE(check_emulator(*back).ok());
   EXPECT_EQ(back->runs.size(), out->grown.runs.size());
   EXPECT_EQ(out->to_json()["waves"].size(), out->waves.size());
+  // Nothing hidden: the verdict keeps the base, and the rival candidate, plausible, is run
+  // at its own best fit in every wave that ran (the history match rules out none here).
+  for (const auto& wave : out->waves)
+    if (wave.runs > 0) {
+      EXPECT_EQ(wave.candidates_run, std::vector<std::string>{"rolling_friction"}) << out->text();
+      EXPECT_TRUE(wave.ruled_out.empty());
+    }
+}
+
+// History matching on the profile's grid: with mu_r = 0.2 hidden, the base model misfits
+// some row by more than 3 (ruled out), and the candidate's plausible values hold the truth.
+TEST(EmulatorLoop, TheHistoryMatchRulesOutTheBaseAndKeepsTheTruthPlausible) {
+  EmulatorLoopOptions o;
+  o.bootstrap = 39;
+  o.bootstrap_refine = 0;
+  o.power_datasets = 0;
+  o.heldout = false;
+  o.moisture_laws = false;
+  auto rep = run_emulator_loop(dataset(0.2, 5), emulator(), o);
+  ASSERT_TRUE(rep.ok()) << rep.error().to_string();
+  EXPECT_GT(rep->base_implausibility, 3.0) << rep->text();
+  ASSERT_EQ(rep->terms.size(), rep->candidate_fits.size());
+  const auto& t = rep->terms.front();
+  EXPECT_EQ(t.term, "rolling_friction");
+  EXPECT_LE(t.implausibility, 3.0);
+  EXPECT_LE(t.plausible_lo, 0.2) << rep->text();
+  EXPECT_GE(t.plausible_hi, 0.2) << rep->text();
+  EXPECT_LT(t.plausible_share, 1.0) << "the data rule some values out";
+  EXPECT_NE(rep->text().find("history match"), std::string::npos);
 }
 
 // A base_sufficient verdict says what it rules out and what the design could have seen;

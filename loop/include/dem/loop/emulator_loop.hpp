@@ -123,6 +123,12 @@ struct TermScore {
   // Its own moisture law (linear in moisture, so monotone): a candidate in the family, and
   // the form chosen when its gain over the constant (law_lr) exceeds chi-square(1)'s 95 %
   // point (law_p: that chi-square's p; conservative where the constant sits at a bound).
+  // History matching on the profile's grid of the term's values (adhesions refitted at
+  // each): the largest |z| over the rows at the best fit, and the values whose largest |z|
+  // is at most 3 (the share of the grid, and its lowest and highest). A candidate none of
+  // whose values is plausible is ruled out: the waves spend no run on it.
+  double implausibility = kNan;
+  double plausible_share = kNan, plausible_lo = kNan, plausible_hi = kNan;
   bool law_tested = false, law_added = false;
   double law_lo_value = kNan, law_hi_value = kNan;  // at the lowest and highest level
   double law_lr = kNan, law_p = kNan;
@@ -150,6 +156,10 @@ struct EmulatorLoopReport {
   // bootstrap, not a false-positive rate (that needs data the emulator did not make).
   double null_self_check_rate = kNan;
   std::vector<CrossPrediction> cross;
+  // Each candidate's best constant fit (in terms' order) and the base model's largest |z|:
+  // where the waves run besides the chosen model and the base.
+  std::vector<EmulatorFit> candidate_fits;
+  double base_implausibility = kNan;
   // "term_added" (and the residual consistent with the uncertainties), "base_sufficient",
   // "unexplained" (a significant term that leaves the residual too large is reported as
   // partial, not added), "not_testable" (no more rows than adhesions: the base model fits
@@ -207,9 +217,12 @@ struct Confirmation {
   std::string text() const;
 };
 
+// `also`: further models to run at their fitted points (a wave's serious candidates), each
+// an even share of the limit after the chosen model and the base.
 Result<Confirmation> confirm_on_simulator(const EmulatorLoopReport& report, const Emulator& emulator,
                                           const Dataset& dataset, Simulator& simulator,
-                                          std::vector<std::uint64_t> seeds = {1, 2}, int max_runs = 30);
+                                          std::vector<std::uint64_t> seeds = {1, 2}, int max_runs = 30,
+                                          const std::vector<const EmulatorFit*>& also = {});
 
 Result<EmulatorLoopReport> run_emulator_loop(const Dataset& dataset, const Emulator& emulator,
                                              const EmulatorLoopOptions& options = {});
@@ -240,6 +253,9 @@ struct Wave {
   double z_rms = kNan, base_z_rms = kNan;
   bool consistent = false;
   std::vector<std::string> disagreements;
+  // The candidates whose best fits this wave also ran (plausible, not the chosen term),
+  // and those the history match ruled out (no plausible value: no runs spent on them).
+  std::vector<std::string> candidates_run, ruled_out;
 };
 
 struct WavesReport {
