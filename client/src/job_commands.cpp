@@ -118,7 +118,7 @@ class SpecCommand : public Command {
                    "particle and wall snapshots for ParaView every SECONDS simulated (fetch: demctl files JOB)")
         ->check(finite_non_negative());
     sub.add_option("--owner", owner_, "who submits (default: $USER)");
-    sub.add_option("--priority", priority_, "higher runs first, -100..100")->check(CLI::Range(-100, 100));
+    sub.add_option("--priority", priority_, "higher runs first, -100..100 (above 0: an admin's)")->check(CLI::Range(-100, 100));
     sub.add_flag("--rerun", rerun_, "compute again even if an identical result is stored");
     sub.add_flag("--wait", wait_, "wait for the end and print the results");
   }

@@ -77,8 +77,10 @@ void add_server_flags(CLI::App& app, ServerConfig& c) {
                "--plaintext on a non-loopback --listen (a trusted network behind a TLS proxy); --no-auth never is");
 
   // Per-user bounds.
-  app.add_option("--user-max-active", c.user_max_active, "queued + running jobs per user (0 = no limit)")
-      ->check(CLI::Range(int64_t{0}, int64_t{100000000}))
+  app.add_option("--user-max-active", c.user_max_active,
+                 "queued + running jobs per user (0 = no limit; -1, the default: half of --max-queued, so that "
+                 "one user cannot fill the queue)")
+      ->check(CLI::Range(int64_t{-1}, int64_t{100000000}))
       ->capture_default_str();
   app.add_option("--user-particle-steps", c.user_particle_steps,
                  "particle-steps per user per budget window (0 = no budget)")

@@ -363,10 +363,10 @@ Result<std::unique_ptr<DemServer>> DemServer::start(const ServerConfig& config,
     else if (tokens.ok())
       log_line("bearer tokens required (" + std::to_string(*tokens) + " valid)");
   }
-  if (config.user_max_active > 0 || config.user_particle_steps > 0) {
+  if (config.user_active_bound() > 0 || config.user_particle_steps > 0) {
     char buf[200];
     std::snprintf(buf, sizeof buf, "per-user bounds: %lld active jobs, %.3g particle-steps per %g h",
-                  static_cast<long long>(config.user_max_active), config.user_particle_steps,
+                  static_cast<long long>(config.user_active_bound()), config.user_particle_steps,
                   config.user_budget_window_h);
     log_line(buf);
   }

@@ -294,13 +294,21 @@ Result<std::string> DemServiceImpl::submission_owner(const std::string& requeste
                              " (only an admin submits for others)");
 }
 
+// Above 0 a job overtakes the lab's queue: an admin's call (with no authentication, the
+// one user's); a submitter queues at 0 or below.
+Status DemServiceImpl::check_priority(int priority, const Principal* who) const {
+  if (priority <= 0 || who == nullptr || config_.no_auth || who->role == Role::kAdmin) return {};
+  return denied("priority", "priority " + std::to_string(priority) + " overtakes the lab's queue: only an admin sets "
+                            "it above 0; user " + who->user + " (" + role_name(who->role) + ") may use -100..0");
+}
+
 SubmitOptions DemServiceImpl::submit_options(int priority, const std::string& owner, bool rerun) const {
   SubmitOptions opt;
   opt.priority = priority;
   opt.owner = owner;
   opt.rerun = rerun;
   opt.max_queued = config_.max_queued;
-  opt.user_max_active = config_.user_max_active;
+  opt.user_max_active = config_.user_active_bound();
   opt.user_particle_steps = config_.user_particle_steps;
   opt.budget_since_unix_ms = now_unix_ms() - static_cast<int64_t>(config_.user_budget_window_h * 3600.0 * 1000.0);
   char buf[32];
@@ -384,6 +392,7 @@ Status DemServiceImpl::submit_job(const v1::SubmitJobRequest& req, v1::SubmitJob
   if (auto o = check_common(req.priority(), req.owner(), req.spec().tag()); !o.ok()) return o;
   auto owner = submission_owner(req.owner(), who);
   if (!owner.ok()) return owner.error();
+  if (auto o = check_priority(req.priority(), who); !o.ok()) return o;
   auto job = prepare(req.spec(), "spec.");
   if (!job.ok()) return job.error();
   const SubmitOptions opt = submit_options(req.priority(), *owner, req.rerun());
@@ -402,6 +411,7 @@ Status DemServiceImpl::submit_sweep(const v1::SubmitSweepRequest& req, v1::Submi
   if (auto o = check_common(req.priority(), req.owner(), req.base().tag()); !o.ok()) return o;
   auto owner = submission_owner(req.owner(), who);
   if (!owner.ok()) return owner.error();
+  if (auto o = check_priority(req.priority(), who); !o.ok()) return o;
   if (!v1::JobKind_IsValid(req.base().kind()) || req.base().kind() == v1::JOB_KIND_UNSPECIFIED)
     return invalid("base.kind", "unknown job kind (REPOSE, SHORT_FEEDER or LONG_FEEDER)");
   auto members = expand_sweep(req, config_.max_sweep_jobs);

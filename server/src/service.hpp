@@ -79,6 +79,7 @@ class DemServiceImpl final : public v1::DemService::CallbackService {
 
  private:
   Status check_common(int priority, const std::string& owner, const std::string& tag);
+  Status check_priority(int priority, const Principal* who) const;
   // The owner a submission is stored under, or PERMISSION_DENIED.
   Result<std::string> submission_owner(const std::string& requested, const Principal* who);
   SubmitOptions submit_options(int priority, const std::string& owner, bool rerun) const;

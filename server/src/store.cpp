@@ -855,12 +855,17 @@ Result<std::optional<ClaimedJob>> Store::claim_next(std::vector<int64_t>* answer
   Transaction tx(*db_);
   if (!tx.began()) return internal("database busy: " + db_->last_error());
   // Reruns and cluster-held jobs always run; any other job waits while its spec is running.
+  // Among the rest: a cluster-held job first, then priority, then fair share, then age.
   Stmt sel(*db_,
            "SELECT id, attempts, resolved_spec_json, cluster_job_id, spec_hash, physics_version, rerun "
            "FROM jobs q WHERE state = 'QUEUED' AND (q.rerun = 1 OR q.cluster_job_id != '' OR "
            "q.physics_version = '' OR NOT EXISTS (SELECT 1 FROM jobs r WHERE r.spec_hash = q.spec_hash "
            "AND r.physics_version = q.physics_version AND r.state = 'RUNNING')) "
-           "ORDER BY cluster_job_id != '' DESC, priority DESC, id ASC LIMIT 1");
+           "ORDER BY cluster_job_id != '' DESC, priority DESC, "
+           // Fair share at equal priority: the owner with the fewest jobs running goes first,
+           // so one user's sweep of thousands cannot hold every worker while another waits.
+           "(SELECT count(*) FROM jobs f WHERE f.owner_id = q.owner_id AND f.state = 'RUNNING') ASC, "
+           "id ASC LIMIT 1");
   StoredTwin twin(*db_);
   const int64_t now = now_unix_ms();
   for (;;) {

@@ -307,10 +307,16 @@ class AuthTest : public ::testing::Test {
   // a finished job and a finished feeder sweep (high priority: ahead of the long ones).
   void make_fixtures() {
     sue_job_ = submit_ok(tokens_["sue"], spec(v1::REPOSE, 30));
-    sue_done_job_ = submit_ok(tokens_["sue"], spec(v1::REPOSE, 0.02), 100);
+    {  // ahead of the long ones: an admin's priority, for sue
+      v1::SubmitJobResponse r;
+      const auto st = submit_as(tokens_["ada"], spec(v1::REPOSE, 0.02), &r, "sue", 100);
+      ASSERT_TRUE(st.ok()) << st.error_message();
+      sue_done_job_ = r.job().id();
+    }
     grpc::ClientContext ctx;
-    context(ctx, tokens_["sue"]);
+    context(ctx, tokens_["ada"]);
     v1::SubmitSweepRequest req;
+    req.set_owner("sue");
     req.set_priority(100);
     *req.mutable_base() = spec(v1::SHORT_FEEDER, 0.02);
     auto* a = req.add_axes();
@@ -464,6 +470,52 @@ TEST_F(AuthTest, RevokedTokenStopsWorkingAtTheNextCall) {
   auto store = server::Store::open(config_.db_path);  // as `demd token revoke` does, beside the server
   ASSERT_TRUE(*(*store)->revoke_token(server::parse_token(tokens_["sam"])->id));
   EXPECT_EQ(call(server::Rpc::kWhoAmI, tokens_["sam"]), grpc::StatusCode::UNAUTHENTICATED);
+}
+
+// A priority above 0 overtakes the lab's queue: an admin's call; a submitter queues at
+// 0 or below, and is told so by field.
+TEST_F(AuthTest, APriorityAboveZeroIsAnAdminsCall) {
+  start(config_);
+  v1::SubmitJobResponse r;
+  const auto refused = submit_as(tokens_["sam"], spec(v1::REPOSE, 30), &r, "", 1);
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_NE(refused.error_message().find("priority"), std::string::npos) << refused.error_message();
+  EXPECT_NE(refused.error_message().find("-100..0"), std::string::npos) << refused.error_message();
+  EXPECT_TRUE(submit_as(tokens_["sam"], spec(v1::REPOSE, 30), &r, "", -5).ok());
+  EXPECT_TRUE(submit_as(tokens_["ada"], spec(v1::REPOSE, 30), &r, "", 100).ok());
+  grpc::ClientContext ctx;
+  context(ctx, tokens_["sam"]);
+  v1::SubmitSweepRequest sr;
+  *sr.mutable_base() = spec(v1::SHORT_FEEDER, 30);
+  sr.set_priority(50);
+  auto* a = sr.add_axes();
+  a->set_param("rps");
+  a->add_values("0.4");
+  v1::SubmitSweepResponse sresp;
+  EXPECT_EQ(stub_->SubmitSweep(&ctx, sr, &sresp).error_code(), grpc::StatusCode::PERMISSION_DENIED);
+}
+
+// With users (tokens) and no --user-max-active, one user may hold half of --max-queued.
+TEST_F(AuthTest, ByDefaultOneUserHoldsAtMostHalfTheQueue) {
+  server::ServerConfig c = config_;
+  c.max_queued = 4;
+  c.user_max_active = -1;
+  EXPECT_EQ(c.user_active_bound(), 2);
+  server::ServerConfig open = c;
+  open.no_auth = true;
+  EXPECT_EQ(open.user_active_bound(), 0) << "one user without authentication: the queue is theirs";
+  start(c);
+  v1::SubmitJobResponse r;
+  auto s = spec(v1::REPOSE, 30);
+  for (int i = 0; i < 2; ++i) {
+    s.set_seed(static_cast<uint64_t>(10 + i));
+    ASSERT_TRUE(submit_as(tokens_["sam"], s, &r).ok());
+  }
+  s.set_seed(20);
+  const auto st = submit_as(tokens_["sam"], s, &r);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_NE(st.error_message().find("per-user limit is 2"), std::string::npos) << st.error_message();
+  EXPECT_TRUE(submit_as(tokens_["sue"], s, &r).ok()) << "another user still gets in";
 }
 
 TEST_F(AuthTest, PerUserActiveJobBoundSaysWhy) {

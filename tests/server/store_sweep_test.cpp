@@ -183,6 +183,33 @@ TEST(Store, RefusesNewerSchema) {
   EXPECT_EQ(store.error().code, Error::Code::kFailedPrecondition);
 }
 
+// Fair share at equal priority: alice's sweep of four came first, but once one of hers
+// runs, bob's single job (none of his running) goes before her next; priority still wins.
+TEST(Store, EqualPriorityIsSharedBetweenUsers) {
+  test::TempDir dir;
+  auto store = std::move(*Store::open(dir.file("fair.db")));
+  SubmitOptions alice{0, "alice", false, 100};
+  SubmitOptions bob{0, "bob", false, 100};
+  SubmitOptions carol_urgent{5, "carol", false, 100};
+  ASSERT_TRUE(store->submit(std::nullopt, {new_job(0.40, "a1"), new_job(0.41, "a2"), new_job(0.42, "a3"),
+                                           new_job(0.43, "a4")}, alice).ok());
+  ASSERT_TRUE(store->submit(std::nullopt, {new_job(0.60, "b1")}, bob).ok());
+  auto owner_of = [&](const ClaimedJob& c) { return store->get_job(c.id)->owner(); };
+  auto first = store->claim_next();
+  ASSERT_TRUE(first.ok() && first->has_value());
+  EXPECT_EQ(owner_of(**first), "alice");  // the oldest, nobody running yet
+  auto second = store->claim_next();
+  ASSERT_TRUE(second.ok() && second->has_value());
+  EXPECT_EQ(owner_of(**second), "bob");  // was behind three more of alice's
+  ASSERT_TRUE(store->submit(std::nullopt, {new_job(0.70, "c1")}, carol_urgent).ok());
+  auto third = store->claim_next();
+  ASSERT_TRUE(third.ok() && third->has_value());
+  EXPECT_EQ(owner_of(**third), "carol");  // a higher priority before any share
+  auto fourth = store->claim_next();
+  ASSERT_TRUE(fourth.ok() && fourth->has_value());
+  EXPECT_EQ(owner_of(**fourth), "alice");  // then alice's, the only ones left
+}
+
 TEST(Store, QueueOrderStaleFinishAndRecovery) {
   test::TempDir dir;
   auto store = std::move(*Store::open(dir.file("c.db")));

@@ -54,9 +54,17 @@ struct ServerConfig {
   bool allow_plaintext_network = false;  // --plaintext on an address other than loopback
 
   // Per-user bounds, so that one user's sweep cannot starve the lab (0 = none).
-  int64_t user_max_active = 0;        // QUEUED + RUNNING jobs per user
+  int64_t user_max_active = -1;       // QUEUED + RUNNING jobs per user; -1: user_active_bound()'s default
   double user_particle_steps = 0;     // particle-steps per user per window
   double user_budget_window_h = 24;
+
+  // The per-user bound in force: as set, or by default half of max_queued on a server with
+  // users (tokens), so that one of them cannot fill the queue; none without authentication
+  // (one user: the queue is theirs).
+  int64_t user_active_bound() const {
+    if (user_max_active >= 0) return user_max_active;
+    return no_auth ? 0 : (max_queued > 1 ? max_queued / 2 : 1);
+  }
 };
 
 // Reads the PEM files named in `config` (errors name the flag).
