@@ -32,10 +32,24 @@ int64_t fetch_rest(Connection& c, int64_t job_id, const v1::JobFile& file, const
   }
   v1::FileChunk chunk;
   int64_t at = have;
+  // No more than the listing said (the index and the series, rewritten while a job runs,
+  // may have grown since: a margin for them): a server cannot fill the disk.
+  const bool rewritten = file.name() == "snapshots.pvd" || file.name() == "snapshots.index";
+  const int64_t most = file.size() + (rewritten ? int64_t{16} << 20 : 0);
   while (reader->Read(&chunk)) {
     if (chunk.offset() != at) {
       std::cerr << "demctl: " << file.name() << ": the server sent bytes from " << chunk.offset() << ", expected "
                 << at << "\n";
+      return -1;
+    }
+    if (at + int64_t(chunk.data().size()) > most) {
+      ctx->TryCancel();
+      (void)reader->Finish();  // CANCELLED: the call ends here
+      out.close();
+      std::error_code ec;
+      std::filesystem::resize_file(path, std::uintmax_t(have), ec);  // what it held before
+      std::cerr << "demctl: " << file.name() << ": the server sends more than the " << file.size()
+                << " bytes it listed; stopped, nothing of it kept\n";
       return -1;
     }
     out.write(chunk.data().data(), std::streamsize(chunk.data().size()));

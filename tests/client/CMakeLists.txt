@@ -1,6 +1,6 @@
 # demctl against a demd_fake subprocess: exit codes, output formats, watch when piped;
 # TLS, mutual TLS and tokens with certificates made at test time by openssl.
-add_executable(client_tests demctl_test.cpp tls_auth_test.cpp server_simulator_test.cpp
+add_executable(client_tests demctl_test.cpp tls_auth_test.cpp server_simulator_test.cpp hostile_server_test.cpp
                             ${CMAKE_SOURCE_DIR}/client/src/server_simulator.cpp
                             ${CMAKE_SOURCE_DIR}/client/src/output.cpp
                             ${CMAKE_SOURCE_DIR}/client/src/plot.cpp

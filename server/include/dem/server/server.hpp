@@ -28,7 +28,7 @@ struct ServerConfig {
   int max_sweep_jobs = 1000;          // INVALID_ARGUMENT for larger sweeps
   double max_job_particle_steps = 2e12;  // INVALID_ARGUMENT above: a job's most possible
                                         // particles x steps (jobs::estimate_cost); paper
-                                        // presets need at most 2.6e11
+                                        // presets need at most 6.1e11 (repose)
   int64_t max_particles = 2000000;    // INVALID_ARGUMENT when a resolved spec asks for more
                                       // (repose: max_particles; feeders: estimated from the volume)
   std::string checkpoint_dir;         // "" = <db>.checkpoints
