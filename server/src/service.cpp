@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -19,6 +20,9 @@
 #include "sha256.hpp"
 
 namespace dem::server {
+
+std::string wire_message(const std::string& text);  // below: what may go on the wire, or in a log
+
 namespace {
 
 constexpr int kMaxPriority = 100;
@@ -32,7 +36,37 @@ constexpr size_t kMaxEmulatorBytes = 3u << 20;  // under gRPC's 4 MiB message li
 constexpr size_t kMaxDatasetRows = 100000;
 constexpr size_t kMaxSourceLength = 1024;
 
+// A refused call (no or a bad token, a role without the right) leaves a log line, who
+// and from where, so that an operator sees a probe; at most kRefusalLines per window, the
+// rest counted, so that a flood of refusals cannot flood the log.
+constexpr int kRefusalLines = 20;
+constexpr auto kRefusalWindow = std::chrono::seconds(10);
+void log_refusal(const grpc::CallbackServerContext* ctx, const Error& e) {
+  if (e.code != Error::Code::kUnauthenticated && e.code != Error::Code::kPermissionDenied) return;
+  static std::mutex mutex;
+  static auto window_start = std::chrono::steady_clock::now();
+  static int logged = 0, suppressed = 0;
+  std::lock_guard lock(mutex);
+  const auto now = std::chrono::steady_clock::now();
+  if (now - window_start >= kRefusalWindow) {
+    if (suppressed > 0)
+      log_line(std::to_string(suppressed) + " more refused calls in the last " +
+               std::to_string(std::chrono::duration_cast<std::chrono::seconds>(now - window_start).count()) +
+               " s, not logged one by one");
+    window_start = now;
+    logged = suppressed = 0;
+  }
+  if (logged >= kRefusalLines) {
+    ++suppressed;
+    return;
+  }
+  ++logged;
+  log_line(std::string("refused ") + (e.code == Error::Code::kUnauthenticated ? "UNAUTHENTICATED" : "PERMISSION_DENIED") +
+           " from " + wire_message(ctx->peer()) + ": " + wire_message(e.to_string()));
+}
+
 grpc::ServerUnaryReactor* finish(grpc::CallbackServerContext* ctx, const Status& o) {
+  if (!o.ok()) log_refusal(ctx, o.error());
   auto* r = ctx->DefaultReactor();
   r->Finish(o.ok() ? grpc::Status::OK : to_grpc(o.error()));
   return r;
@@ -701,7 +735,7 @@ grpc::ServerUnaryReactor* DemServiceImpl::ListSweeps(grpc::CallbackServerContext
 grpc::ServerWriteReactor<v1::JobEvent>* DemServiceImpl::WatchJob(grpc::CallbackServerContext* ctx,
                                                                  const v1::WatchJobRequest* req) {
   auto who = authorize(ctx, Rpc::kWatchJob);
-  if (!who.ok()) return new RefusedWatch(to_grpc(who.error()));
+  if (!who.ok()) return log_refusal(ctx, who.error()), new RefusedWatch(to_grpc(who.error()));
   return new WatchReactor(hub_, store_, req->id());
 }
 
@@ -832,7 +866,7 @@ grpc::ServerUnaryReactor* DemServiceImpl::ListJobFiles(grpc::CallbackServerConte
 grpc::ServerWriteReactor<v1::FileChunk>* DemServiceImpl::GetJobFile(grpc::CallbackServerContext* ctx,
                                                                     const v1::GetJobFileRequest* req) {
   auto who = authorize(ctx, Rpc::kGetJobFile);
-  if (!who.ok()) return new RefusedFile(to_grpc(who.error()));
+  if (!who.ok()) return log_refusal(ctx, who.error()), new RefusedFile(to_grpc(who.error()));
   auto job = store_.get_job(req->job_id());
   if (!job.ok()) return new RefusedFile(to_grpc(job.error()));
   // Only a name the listing shows: no path, no "..", no half-written file.

@@ -518,6 +518,23 @@ TEST_F(AuthTest, ByDefaultOneUserHoldsAtMostHalfTheQueue) {
   EXPECT_TRUE(submit_as(tokens_["sue"], s, &r).ok()) << "another user still gets in";
 }
 
+// A refused call leaves a log line (what was refused, from where); a flood of them is
+// logged 20 to a window of 10 s, the rest counted when the window ends.
+TEST_F(AuthTest, RefusedCallsAreLoggedAndAFloodIsCounted) {
+  start(config_);
+  testing::internal::CaptureStderr();
+  EXPECT_EQ(call(server::Rpc::kWhoAmI, "not-a-token"), grpc::StatusCode::UNAUTHENTICATED);
+  EXPECT_EQ(call(server::Rpc::kSubmitJob, tokens_["rita"]), grpc::StatusCode::PERMISSION_DENIED);
+  for (int i = 0; i < 40; ++i) call(server::Rpc::kWhoAmI, "");
+  const std::string log = testing::internal::GetCapturedStderr();
+  EXPECT_NE(log.find("refused UNAUTHENTICATED from "), std::string::npos) << log;
+  EXPECT_NE(log.find("refused PERMISSION_DENIED from "), std::string::npos) << log;
+  EXPECT_NE(log.find("user rita has role reader"), std::string::npos) << log;
+  size_t lines = 0;
+  for (size_t at = log.find("refused "); at != std::string::npos; at = log.find("refused ", at + 1)) ++lines;
+  EXPECT_LE(lines, 20u) << "a flood is not logged one by one";
+}
+
 TEST_F(AuthTest, PerUserActiveJobBoundSaysWhy) {
   server::ServerConfig c = config_;
   c.user_max_active = 2;
