@@ -110,6 +110,11 @@ TEST(ResolveSpec, BadSpecsNameTheField) {
   v1::JobSpec big = spec_of(v1::SHORT_FEEDER);
   big.mutable_params()->set_particle_diameter(0.02);  // does not fit between shaft and barrel
   EXPECT_EQ(error_field(big), "params.particle_diameter");
+
+  // A subnormal density is refused as the density (it was blamed on params.sim_time).
+  v1::JobSpec tiny = spec_of(v1::REPOSE);
+  tiny.mutable_params()->set_density(5e-324);
+  EXPECT_EQ(error_field(tiny), "params.density");
 }
 
 TEST(ResolveSpec, NanFromJsonIsRefusedNamingTheField) {

@@ -7,6 +7,7 @@
 #include <google/protobuf/util/json_util.h>
 
 #include <cmath>
+#include <cstdio>
 #include <sstream>
 
 #include "dem/jobs/params_text.hpp"
@@ -137,6 +138,15 @@ Result<v1::JobSpec> resolve_spec(const v1::JobSpec& spec) {
     for (const auto* f : set) {
       if (in_other_group(job->params, f->number()))
         return invalid_argument("params." + f->name(), "does not apply to a " + kind_name(kind) + " job");
+      // A subnormal (below 2.2e-308) is no physical value, and the checks downstream would
+      // blame the field it breaks (a time step, a run time), not this one.
+      if (f->cpp_type() == pb::FieldDescriptor::CPPTYPE_DOUBLE &&
+          std::fpclassify(p.GetReflection()->GetDouble(p, f)) == FP_SUBNORMAL) {
+        char text[64];
+        std::snprintf(text, sizeof text, "%.3g", p.GetReflection()->GetDouble(p, f));
+        return invalid_argument("params." + f->name(), std::string("is ") + text +
+                                                           ", a subnormal number (below 2.2e-308): no physical value");
+      }
     }
   }
 
