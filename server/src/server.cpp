@@ -4,6 +4,11 @@
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
 #include <fcntl.h>
+#include <openssl/bio.h>
+#include <openssl/err.h>
+#include <openssl/evp.h>
+#include <openssl/pem.h>
+#include <openssl/x509.h>
 #include <signal.h>
 #include <sys/file.h>
 #include <sys/stat.h>
@@ -20,8 +25,10 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <memory>
 #include <mutex>
 #include <sstream>
+#include <vector>
 
 #include "dem/server/log.hpp"
 #include "service.hpp"
@@ -163,6 +170,37 @@ bool is_loopback_listen_address(const std::string& listen) {
          d < 256;
 }
 
+// The PEM files' content, checked as OpenSSL reads it, so that a bad one is refused naming
+// its flag (gRPC would only fail to listen): a certificate (chain) that parses, a private
+// key that parses and belongs to it, a CA of certificates.
+Status check_tls_content(const TlsFiles& f, const ServerConfig& c) {
+  auto certificates = [](const std::string& pem) {
+    std::unique_ptr<BIO, decltype(&BIO_free)> bio(BIO_new_mem_buf(pem.data(), static_cast<int>(pem.size())), BIO_free);
+    std::vector<std::unique_ptr<X509, decltype(&X509_free)>> out;
+    while (bio) {
+      X509* x = PEM_read_bio_X509(bio.get(), nullptr, nullptr, nullptr);
+      if (x == nullptr) break;
+      out.emplace_back(x, X509_free);
+    }
+    ERR_clear_error();
+    return out;
+  };
+  const auto chain = certificates(f.cert);
+  if (chain.empty()) return invalid("tls_cert", c.tls_cert + " holds no certificate OpenSSL can read");
+  std::unique_ptr<BIO, decltype(&BIO_free)> kb(BIO_new_mem_buf(f.key.data(), static_cast<int>(f.key.size())), BIO_free);
+  std::unique_ptr<EVP_PKEY, decltype(&EVP_PKEY_free)> key(
+      kb ? PEM_read_bio_PrivateKey(kb.get(), nullptr, nullptr, nullptr) : nullptr, EVP_PKEY_free);
+  ERR_clear_error();
+  if (!key) return invalid("tls_key", c.tls_key + " holds no private key OpenSSL can read (encrypted keys are not read)");
+  if (X509_check_private_key(chain.front().get(), key.get()) != 1) {
+    ERR_clear_error();
+    return invalid("tls_key", c.tls_key + " is not the private key of the certificate in " + c.tls_cert);
+  }
+  if (!c.tls_client_ca.empty() && certificates(f.client_ca).empty())
+    return invalid("tls_client_ca", c.tls_client_ca + " holds no certificate OpenSSL can read");
+  return {};
+}
+
 Result<TlsFiles> read_tls_files(const ServerConfig& c) {
   TlsFiles f;
   if (c.tls_cert.empty() != c.tls_key.empty())
@@ -182,6 +220,7 @@ Result<TlsFiles> read_tls_files(const ServerConfig& c) {
     if (!ca.ok()) return ca.error();
     f.client_ca = *ca;
   }
+  if (auto st = check_tls_content(f, c); !st.ok()) return st.error();
   return f;
 }
 

@@ -5,6 +5,8 @@
 #include <sqlite3.h>
 
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <limits>
 
 #include "dem/server/store.hpp"
@@ -156,6 +158,25 @@ TEST_F(FaultTest, ASecondDemdOnAPortInUseIsRefused) {
 }
 
 // A database of mode 0444 used to start a server that said SERVING while every write failed.
+// A PEM file whose content OpenSSL cannot read is refused naming its flag (it was
+// reported as "cannot listen"); valid files start (tests/client/tls_auth_test.cpp).
+TEST(FaultStart, ABadTlsFileIsRefusedNamingIt) {
+  TempDir dir;
+  const std::string cert = dir.file("cert.pem"), key = dir.file("key.pem");
+  std::ofstream(cert) << "-----BEGIN CERTIFICATE-----\nbm90IGEgY2VydGlmaWNhdGU=\n-----END CERTIFICATE-----\n";
+  std::ofstream(key) << "-----BEGIN PRIVATE KEY-----\nbm90IGEga2V5\n-----END PRIVATE KEY-----\n";
+  server::ServerConfig c;
+  c.db_path = dir.file("jobs.db");
+  c.listen = "127.0.0.1:0";
+  c.tls_cert = cert;
+  c.tls_key = key;
+  auto s = server::DemServer::start(c, std::make_unique<FakeExecutor>());
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.error().field, "tls_cert");
+  EXPECT_NE(s.error().message.find("no certificate OpenSSL can read"), std::string::npos) << s.error().message;
+  EXPECT_FALSE(std::filesystem::exists(c.db_path)) << "refused before anything was created";
+}
+
 TEST(FaultStart, AReadOnlyDatabaseIsRefusedAtStart) {
   TempDir dir;
   const std::string path = dir.file("jobs.db");
