@@ -512,7 +512,9 @@ Result<std::unique_ptr<Store>> Store::open(const std::string& path, std::string 
   // WAL: readers (the sqlite3 shell of the lab) never block the server's writes.
   // synchronous=NORMAL is durable against a killed process, which is what we test.
   for (const char* pragma : {"PRAGMA journal_mode=WAL", "PRAGMA synchronous=NORMAL", "PRAGMA foreign_keys=ON"}) {
-    if (auto o = dbp->exec(pragma); !o.ok()) return o.error();
+    // The first read of the file: a file that is no SQLite database fails here, named.
+    if (auto o = dbp->exec(pragma); !o.ok())
+      return Error{Error::Code::kFailedPrecondition, "db", path + ": " + o.error().message};
   }
   // A damaged file must not take writes that bury the damage: quick_check reads every
   // page (seconds for a large database) and refuses to start on any complaint.

@@ -177,6 +177,18 @@ TEST(FaultStart, ABadTlsFileIsRefusedNamingIt) {
   EXPECT_FALSE(std::filesystem::exists(c.db_path)) << "refused before anything was created";
 }
 
+// A file that is no SQLite database is refused naming it (the message had no file name).
+TEST(FaultStart, AFileThatIsNoDatabaseIsRefusedNamingIt) {
+  TempDir dir;
+  const std::string path = dir.file("notes.db");
+  std::ofstream(path) << "these are a person's notes, not a database; they must stay as they are\n";
+  auto store = server::Store::open(path);
+  ASSERT_FALSE(store.ok());
+  EXPECT_EQ(store.error().field, "db");
+  EXPECT_NE(store.error().message.find(path), std::string::npos) << store.error().message;
+  EXPECT_NE(store.error().message.find("not a database"), std::string::npos) << store.error().message;
+}
+
 TEST(FaultStart, AReadOnlyDatabaseIsRefusedAtStart) {
   TempDir dir;
   const std::string path = dir.file("jobs.db");
