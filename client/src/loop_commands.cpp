@@ -308,6 +308,23 @@ int synth_command(Connection& c, const loop::SynthFlags& flags, const DemLoopFla
     preset = data->preset;
     // The emulator's fixed Params are the model's: in the truth file and in its coarse-graining.
     for (const auto& [k, v] : data->fixed_params) spec->fixed.emplace(k, v);
+    if (flags.observables.empty()) {  // the default list, less what this emulator cannot give
+      std::vector<std::string> kept;
+      for (const auto& name : spec->observables) {
+        const auto* info = loop::find_observable(name);
+        if (info != nullptr && em->find(info->experiment, name) != nullptr) kept.push_back(name);
+      }
+      if (kept.empty())
+        return std::cerr << "demctl: --emulator " << dem.emulator << " emulates none of the default observables\n",
+               kExitUsage;
+      if (kept.size() < spec->observables.size())
+        std::cerr << "demctl: observables " << [&] {
+          std::string t;
+          for (const auto& k : kept) t += (t.empty() ? "" : ",") + k;
+          return t;
+        }() << " (those emulator " << dem.emulator << " has; --observables to choose)\n";
+      spec->observables = kept;
+    }
     sim = std::make_unique<loop::EmulatorSimulator>(std::move(*em));
   } else {
     sim = make_simulator(c, dem, "synth " + flags.out);

@@ -403,6 +403,15 @@ TEST_F(DemctlTest, EmulatorBuildsResumesExportsAndImports) {
   EXPECT_NEAR(truth["adhesion_link"]["log10_coarse_grain_ratio"].get<double>(), std::log10(0.006 / 4.54e-5), 1e-9);
   EXPECT_EQ(static_cast<int>(nlohmann::json::parse(demctl("--format json list --limit 1000").out).size()), jobs_before);
 
+  // Without --observables, a dataset from an emulator holds what the emulator has (the
+  // default list asked for the feeders, which `tiny` has not, and the synth failed).
+  const std::string def = dir_->file("def.csv"), def_truth = dir_->file("def.json");
+  const auto defaults = demctl("synth --emulator tiny --out " + def + " --truth " + def_truth + " --moisture 8,12");
+  ASSERT_EQ(defaults.code, 0) << defaults.err;
+  EXPECT_NE(defaults.err.find("(those emulator tiny has"), std::string::npos) << defaults.err;
+  EXPECT_NE(read_all(def).find("repose_angle_deg"), std::string::npos);
+  EXPECT_EQ(read_all(def).find("alpha_short"), std::string::npos);
+
   const auto bad_input = demctl("emulator build x --inputs adhesion_force,stickiness");
   EXPECT_EQ(bad_input.code, 2);
   EXPECT_NE(bad_input.err.find("stickiness"), std::string::npos);
